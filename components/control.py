@@ -1,0 +1,388 @@
+"""Control laws (pure math, no runtime): iP / iPD model-free control, PID, flatness-based control.
+
+Units inside the model-free and PID controllers (chosen so that the paper's numbers stay
+meaningful, see ``shared/reference/control-notes.md``):
+
+- longitudinal input u1: wheel torque in kN.m (plant gain dV_x/dT about 1/(m R) = 2.1 per kN.m);
+- lateral input u2: road-wheel steering angle in degrees (instantaneous gain of the lateral
+  acceleration about C_f / m = 1.1 m/s^2 per degree);
+- outputs z1 = V_x [m/s], z2 = e_y [m] (lateral deviation in the path frame, desired value 0).
+
+The messages carry SI units (torque [N.m], road-wheel angle [rad]); convert at the output with
+:func:`to_command_units`.  The flatness controller works in SI throughout (it is model based).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# ----------------------------------------------------------------------------- units
+
+NM_PER_KNM = 1000.0  # [N.m / kN.m]
+RAD_PER_DEG = math.pi / 180.0
+DEG_PER_RAD = 180.0 / math.pi
+
+
+def to_command_units(torque_knm: float, steer_deg: float) -> tuple[float, float]:
+    """(kN.m, deg) controller units -> (N.m, rad) message units."""
+    return torque_knm * NM_PER_KNM, steer_deg * RAD_PER_DEG
+
+
+def from_command_units(torque_nm: float, steer_rad: float) -> tuple[float, float]:
+    """(N.m, rad) message units -> (kN.m, deg) controller units."""
+    return torque_nm / NM_PER_KNM, steer_rad * DEG_PER_RAD
+
+
+def saturate(u: float, lo: float, hi: float) -> float:
+    return lo if u < lo else hi if u > hi else u
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# ----------------------------------------------------------------------------- paper gains
+
+#: Model-free control, Table "Model-Free Control parameters" (units: kN.m and degrees, see above).
+MFC_LONGITUDINAL = {"alpha": 1.5, "kp": 2.0}
+MFC_LATERAL = {"alpha": 1.95, "kp": 1.9, "kd": 0.5}
+#: PID of the paper's appendix (tuned near 20 m/s by the oscillation method).
+PID_PAPER_LONGITUDINAL = {"kp": 1.51, "ki": 0.75, "kd": 0.52}
+#: Unstable on any double-integrator-like lateral model with gain b < Ki / (Kp Kd) = 134 per unit.
+PID_PAPER_LATERAL = {"kp": 0.95, "ki": 46.0, "kd": 0.36}
+
+
+# ----------------------------------------------------------------------------- iP / iPD
+
+def ip_control(f_est: float, dz_d: float, e: float, alpha: float, kp: float) -> float:
+    """Intelligent proportional (nu = 1), eq. 'ip' of the paper: u = -(F - dz_d + Kp e) / alpha.
+
+    With dz = F + alpha u this gives de = -Kp e + (F - F_est).
+    """
+    return -(f_est - dz_d + kp * e) / alpha
+
+
+def ipd_control(f_est: float, ddz_d: float, e: float, de: float, alpha: float, kp: float,
+                kd: float) -> float:
+    """Intelligent PD (nu = 2), eq. 'iPD_c': u = -(F - ddz_d + Kp e + Kd de) / alpha.
+
+    With ddz = F + alpha u this gives dde + Kd de + Kp e = F - F_est.
+    """
+    return -(f_est - ddz_d + kp * e + kd * de) / alpha
+
+
+# ----------------------------------------------------------------------------- PID
+
+class PID:
+    """Discrete PID: u = Kp e + Ki int e + Kd s / (Tf s + 1) e, output saturated to [u_min, u_max].
+
+    - derivative: first-order filtered (time constant ``tf`` [s]), backward Euler
+      D_k = (Tf D_{k-1} + Kd (e_k - e_{k-1})) / (Tf + Ts); no kick at the first step; if ``de`` is
+      given to :meth:`step` (a measured error rate), it is filtered instead of the difference;
+    - integral: forward Euler, with anti-windup ``"clamp"`` (conditional integration: stop
+      integrating while saturated and the error pushes further into saturation), ``"backcalc"``
+      (I += Ts (Ki e + (u_sat - u) / Tt), Tt = ``tt`` or sqrt(Ti Td), Ti = Kp / Ki, Td = Kd / Kp)
+      or ``"none"``.
+    """
+
+    def __init__(self, kp: float, ki: float, kd: float, ts: float, tf: float = 0.05,
+                 u_min: float = -math.inf, u_max: float = math.inf,
+                 antiwindup: str = "clamp", tt: float | None = None):
+        if antiwindup not in ("clamp", "backcalc", "none"):
+            raise ValueError(f"antiwindup must be clamp, backcalc or none, got {antiwindup!r}")
+        if u_min > u_max:
+            raise ValueError("u_min > u_max")
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.ts, self.tf = float(ts), float(tf)
+        self.u_min, self.u_max = float(u_min), float(u_max)
+        self.antiwindup = antiwindup
+        if tt is None:
+            if self.ki != 0.0 and self.kp != 0.0:
+                ti = self.kp / self.ki
+                td = self.kd / self.kp
+                tt = math.sqrt(ti * td) if td > 0.0 else 0.5 * ti
+            else:
+                tt = 1.0
+        self.tt = float(tt)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0  # Ki int e (in output units)
+        self.deriv = 0.0
+        self._e_prev: float | None = None
+        self.u_unsat = 0.0
+
+    def step(self, e: float, de: float | None = None) -> float:
+        ts, tf = self.ts, self.tf
+        if de is not None:
+            self.deriv = (tf * self.deriv + ts * self.kd * de) / (tf + ts)
+        elif self._e_prev is not None:
+            self.deriv = (tf * self.deriv + self.kd * (e - self._e_prev)) / (tf + ts)
+        self._e_prev = e
+        u = self.kp * e + self.integral + self.deriv
+        u_sat = saturate(u, self.u_min, self.u_max)
+        self.u_unsat = u
+        # integral update for the next step
+        di = ts * self.ki * e
+        if self.antiwindup == "clamp":
+            if (u > self.u_max and di > 0.0) or (u < self.u_min and di < 0.0):
+                di = 0.0
+        elif self.antiwindup == "backcalc":
+            di += ts * (u_sat - u) / self.tt
+        self.integral += di
+        return u_sat
+
+
+# ----------------------------------------------------------------------------- path errors
+
+@dataclass(frozen=True)
+class PathErrors:
+    e_y: float  # [m] lateral deviation in the path frame, positive left of the path
+    de_y: float  # [m/s] its time derivative (kinematic, from measured velocities)
+    e_long: float  # [m] along-path deviation (ahead positive)
+    e_psi: float  # [rad] yaw - psi_d (psi_d is the course of the reference)
+    e_course: float  # [rad] course - psi_d
+
+
+def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
+                x_d: float, y_d: float, psi_d: float, dpsi_d: float) -> PathErrors:
+    """Errors of the vehicle (X, Y, yaw, body velocities vx, vy) against the desired point.
+
+    e_y = -sin(psi_d) (X - X_d) + cos(psi_d) (Y - Y_d)   (control-notes, "Reference trajectory").
+    de_y = -sin(psi_d) Xdot + cos(psi_d) Ydot - dpsi_d e_long: the desired point moves along
+    psi_d, so its own velocity drops out; Xdot, Ydot from body velocities rotated by the yaw.
+    """
+    s, c = math.sin(psi_d), math.cos(psi_d)
+    dx, dy = x - x_d, y - y_d
+    e_y = -s * dx + c * dy
+    e_long = c * dx + s * dy
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    xdot = vx * cy - vy * sy
+    ydot = vx * sy + vy * cy
+    de_y = -s * xdot + c * ydot - dpsi_d * e_long
+    course = yaw + math.atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw
+    return PathErrors(e_y=e_y, de_y=de_y, e_long=e_long, e_psi=wrap_angle(yaw - psi_d),
+                      e_course=wrap_angle(course - psi_d))
+
+
+# ----------------------------------------------------------------------------- flatness
+
+@dataclass(frozen=True)
+class BicycleParams:
+    """Nominal 3-DoF bicycle with linear tires (Peugeot 406-like).
+
+    Sourced: wheelbase 2.70 m.  Assumed (control-notes): instrumented mass 1600 kg, Lf 1.10 m,
+    Lr 1.60 m, Iz 2900 kg.m^2, axle cornering stiffness 1e5 N/rad, wheel radius 0.30 m.
+    """
+
+    m: float = 1600.0  # [kg]
+    lf: float = 1.10  # [m]
+    lr: float = 1.60  # [m]
+    iz: float = 2900.0  # [kg.m^2]
+    cf: float = 1.0e5  # [N/rad] front axle
+    cr: float = 1.0e5  # [N/rad] rear axle
+    r_wheel: float = 0.30  # [m]
+
+    @property
+    def wheelbase(self) -> float:
+        return self.lf + self.lr
+
+    @property
+    def a(self) -> float:
+        """A = L C_r [N/rad . m]."""
+        return self.wheelbase * self.cr
+
+
+def bicycle3dof_derivative(t: float, state, u, p: BicycleParams = BicycleParams()) -> np.ndarray:
+    """d/dt [V_x, V_y, r] of the nominal bicycle (appendix; control-notes "Flatness").
+
+    state = (V_x [m/s], V_y [m/s], r [rad/s]); u = (T [N.m] total wheel torque, delta [rad]).
+    F_yf = C_f (delta - (V_y + L_f r) / V_x), F_yr = C_r (L_r r - V_y) / V_x;
+    m (dV_x - r V_y) = T / R - F_yf delta  (the full F_yf delta term, C_f delta^2 included);
+    m (dV_y + r V_x) = F_yf + F_yr;  I_z dr = L_f F_yf - L_r F_yr.
+    """
+    vx, vy, r = state
+    torque, delta = u
+    fyf = p.cf * (delta - (vy + p.lf * r) / vx)
+    fyr = p.cr * (p.lr * r - vy) / vx
+    dvx = r * vy + (torque / p.r_wheel - fyf * delta) / p.m
+    dvy = -r * vx + (fyf + fyr) / p.m
+    dr = (p.lf * fyf - p.lr * fyr) / p.iz
+    return np.array([dvx, dvy, dr])
+
+
+def flat_outputs(vx: float, vy: float, r: float, p: BicycleParams = BicycleParams()):
+    """(z1, z2, dz2): z1 = V_x, z2 = m L_f V_y - I_z r, dz2 = A (L_r r - V_y) / V_x - m L_f V_x r.
+
+    dz2 is exact on the model (the front axle force cancels), so it needs no differentiation.
+    """
+    z2 = p.m * p.lf * vy - p.iz * r
+    dz2 = p.a * (p.lr * r - vy) / vx - p.m * p.lf * vx * r
+    return vx, z2, dz2
+
+
+def flatness_phi_delta(vx: float, vy: float, r: float, p: BicycleParams = BicycleParams()):
+    """Phi (2,) and Delta (2, 2) with [dz1; ddz2] = Phi + Delta [xi; delta], exact on the model.
+
+    xi = T / (m R) - (C_f / m) delta^2 is the longitudinal input with the C_f delta^2 term folded
+    in, so nothing is dropped; the notes' Delta in (T, delta) after dropping C_f delta^2 is this
+    one with its first column divided by m R (checked symbolically in the tests).
+
+    With fx = r V_y, bx = (C_f / m)(V_y + L_f r) / V_x (dV_x = fx + xi + bx delta),
+    dV_y = fy + (C_f / m) delta, dr = fr + (L_f C_f / I_z) delta and
+    ddz2 = cX dV_x + cY dV_y + cR dr with cX = -m L_f r - A (L_r r - V_y) / V_x^2,
+    cY = -A / V_x, cR = A L_r / V_x - m L_f V_x:
+        Phi = [fx, cX fx + cY fy + cR fr]
+        Delta = [[1, bx], [cX, cX bx + cY C_f / m + cR L_f C_f / I_z]]
+    """
+    m, lf, lr, iz, cf, cr, a = p.m, p.lf, p.lr, p.iz, p.cf, p.cr, p.a
+    fyr = cr * (lr * r - vy) / vx
+    fx = r * vy
+    bx = (cf / m) * (vy + lf * r) / vx
+    fy = -r * vx + (-cf * (vy + lf * r) / vx + fyr) / m
+    fr = (-lf * cf * (vy + lf * r) / vx - lr * fyr) / iz
+    c_x = -m * lf * r - a * (lr * r - vy) / vx**2
+    c_y = -a / vx
+    c_r = a * lr / vx - m * lf * vx
+    phi = np.array([fx, c_x * fx + c_y * fy + c_r * fr])
+    delta = np.array([[1.0, bx], [c_x, c_x * bx + c_y * cf / m + c_r * lf * cf / iz]])
+    return phi, delta
+
+
+def flatness_det(vx: float, p: BicycleParams = BicycleParams()) -> float:
+    """det Delta = C_f / (m I_z V_x) (A m L_f L_r - A I_z - m^2 L_f^2 V_x^2); independent of V_y, r."""
+    return p.cf / (p.m * p.iz * vx) * (
+        p.a * p.m * p.lf * p.lr - p.a * p.iz - (p.m * p.lf * vx) ** 2)
+
+
+def flatness_singular_speed(p: BicycleParams = BicycleParams()) -> float | None:
+    """Speed [m/s] where det Delta vanishes: V_x^2 = A (m L_f L_r - I_z) / (m^2 L_f^2).
+
+    None when I_z >= m L_f L_r (no singular speed: the default parameters, 2900 > 2816 kg.m^2).
+    """
+    num = p.a * (p.m * p.lf * p.lr - p.iz)
+    if num <= 0.0:
+        return None
+    return math.sqrt(num) / (p.m * p.lf)
+
+
+@dataclass(frozen=True)
+class FlatnessGains:
+    """Error dynamics (paper eq. 'lin_contro', notes' signs with e = z - z_ref).
+
+    z1: s^2 + k11 s + k12, default double pole at -2 rad/s (k11 = 4, k12 = 4).
+    z2: s^3 + k21 s^2 + k22 s + k23, default triple pole at -4 rad/s (12, 48, 64).
+    """
+
+    k11: float = 4.0
+    k12: float = 4.0
+    k21: float = 12.0
+    k22: float = 48.0
+    k23: float = 64.0
+
+    @staticmethod
+    def from_poles(p1: float = 2.0, p2: float = 4.0) -> "FlatnessGains":
+        """Double pole at -p1 (longitudinal), triple pole at -p2 (lateral)."""
+        return FlatnessGains(2 * p1, p1 * p1, 3 * p2, 3 * p2 * p2, p2**3)
+
+
+def flatness_control(vx: float, vy: float, r: float,
+                     z1_ref: float, dz1_ref: float,
+                     z2_ref: float, dz2_ref: float, ddz2_ref: float,
+                     int_e1: float, int_e2: float,
+                     gains: FlatnessGains = FlatnessGains(),
+                     p: BicycleParams = BicycleParams()) -> tuple[float, float]:
+    """Flatness-based control (appendix eqs. 'u_B_y1...' and 'lin_contro'): returns (T [N.m], delta [rad]).
+
+    v1 = dz1_ref - k11 e1 - k12 int e1;  v2 = ddz2_ref - k21 (dz2 - dz2_ref) - k22 e2 - k23 int e2
+    (e = z - z_ref), [xi; delta] = Delta^-1 (v - Phi), T = m R (xi + C_f delta^2 / m).
+    """
+    z1, z2, dz2 = flat_outputs(vx, vy, r, p)
+    e1 = z1 - z1_ref
+    e2 = z2 - z2_ref
+    v1 = dz1_ref - gains.k11 * e1 - gains.k12 * int_e1
+    v2 = ddz2_ref - gains.k21 * (dz2 - dz2_ref) - gains.k22 * e2 - gains.k23 * int_e2
+    phi, delta_m = flatness_phi_delta(vx, vy, r, p)
+    xi, delta = np.linalg.solve(delta_m, np.array([v1, v2]) - phi)
+    torque = p.m * p.r_wheel * (xi + p.cf * delta * delta / p.m)
+    return float(torque), float(delta)
+
+
+# ----------------------------------------------------------------------------- PID retuning
+
+def lateral_bicycle_ss(v: float, p: BicycleParams = BicycleParams()):
+    """Linear lateral bicycle on a straight path at speed v, input road-wheel angle in DEGREES.
+
+    States [V_y, r, e_psi, e_y]; output e_y [m].  Returns (A, B, C).
+    """
+    m, lf, lr, iz, cf, cr = p.m, p.lf, p.lr, p.iz, p.cf, p.cr
+    a = np.array([
+        [-(cf + cr) / (m * v), (lr * cr - lf * cf) / (m * v) - v, 0.0, 0.0],
+        [(lr * cr - lf * cf) / (iz * v), -(lf * lf * cf + lr * lr * cr) / (iz * v), 0.0, 0.0],
+        [0.0, 1.0, 0.0, 0.0],
+        [1.0, 0.0, v, 0.0],
+    ])
+    b = np.array([[cf / m], [lf * cf / iz], [0.0], [0.0]]) * RAD_PER_DEG
+    c = np.array([[0.0, 0.0, 0.0, 1.0]])
+    return a, b, c
+
+
+def _discrete_loop(v: float, ts: float, p: BicycleParams, delay: int):
+    """ZOH discretisation of the lateral model with ``delay`` samples of input delay."""
+    from scipy.signal import cont2discrete
+
+    a, b, c = lateral_bicycle_ss(v, p)
+    ad, bd, cd, _, _ = cont2discrete((a, b, c, np.zeros((1, 1))), ts, method="zoh")
+    n = ad.shape[0]
+    # augment with a delay chain u_{k-1}, ..., u_{k-delay}
+    na = n + delay
+    A = np.zeros((na, na))
+    A[:n, :n] = ad
+    B = np.zeros((na, 1))
+    if delay == 0:
+        B[:n] = bd
+    else:
+        A[:n, n + delay - 1:n + delay] = bd
+        B[n, 0] = 1.0
+        for i in range(1, delay):
+            A[n + i, n + i - 1] = 1.0
+    C = np.zeros((1, na))
+    C[0, :n] = cd[0]
+    return A, B, C
+
+
+def ultimate_gain_lateral(v: float = 20.0, ts: float = 0.005, delay: int = 1,
+                          p: BicycleParams = BicycleParams()) -> tuple[float, float]:
+    """(Ku [deg/m], Pu [s]): the P-only gain u = -K e_y at which the discrete lateral loop (ZOH,
+    ``delay`` samples of transport delay, as a delay-1 feedback edge) reaches the stability limit,
+    and the oscillation period there (Ziegler-Nichols' oscillation method, on the linear model).
+    """
+    A, B, C = _discrete_loop(v, ts, p, delay)
+
+    def rho(k):
+        return float(np.max(np.abs(np.linalg.eigvals(A - k * B @ C))))
+
+    # P-only on a double-integrator-like plant: marginal at small gains (integrator chain), so
+    # search the gain at which the spectral radius crosses 1 from the damped side.
+    ks = np.geomspace(1e-3, 1e3, 601)
+    rs = np.array([rho(k) for k in ks])
+    stable = rs < 1.0
+    idx = np.where(stable[:-1] & ~stable[1:])[0]
+    if len(idx) == 0:
+        raise RuntimeError("no stability limit found for the P-only lateral loop")
+    lo, hi = ks[idx[0]], ks[idx[0] + 1]
+    for _ in range(80):
+        mid = math.sqrt(lo * hi)
+        if rho(mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    ku = lo
+    ev = np.linalg.eigvals(A - hi * B @ C)
+    crit = ev[np.argmax(np.abs(ev))]
+    pu = 2.0 * math.pi * ts / abs(np.angle(crit))
+    return ku, pu

@@ -1,0 +1,292 @@
+"""Algebraic estimation of F in the ultra-local model z^(nu) = F + alpha u (pure math, no runtime).
+
+Continuous estimators over the window [t - tau, t], sigma the window-local time (sigma = 0 at the
+oldest sample t - tau, sigma = tau at the newest), with the signs of
+``shared/reference/control-notes.md`` (the seed prints a wrong minus on the z-term for nu = 2):
+
+- nu = 1 (eq. 'integral' of the paper)::
+
+      F_est = -(6 / tau^3) int_0^tau [ (tau - 2 sigma) z + alpha sigma (tau - sigma) u ] dsigma
+
+- nu = 2 (eq. 'integral_2', z-term sign corrected)::
+
+      F_est = +(60 / tau^5) int_0^tau (tau^2 - 6 tau sigma + 6 sigma^2) z dsigma
+              -(30 alpha / tau^5) int_0^tau (tau - sigma)^2 sigma^2 u dsigma
+
+The z-kernels are least-squares derivative filters (slope of a fitted line, second derivative of a
+fitted parabola), so F_est lags by tau / 2.
+
+Discrete form used here, exact for zero-order-held inputs (no trapezoid leak of the z offset):
+
+    w_k = z_k - alpha P_k,   P the nu-fold running integral of the held input
+    nu = 1:  P_{k+1} = P_k + Ts u_k
+    nu = 2:  V_{k+1} = V_k + Ts u_k ;  P_{k+1} = P_k + Ts V_k + Ts^2 u_k / 2
+    F_est_k = sum_{j=0..N} c_j w_{k-N+j}
+
+with c the Savitzky-Golay weights of derivative nu, polynomial order nu, at the window centre
+(``scipy.signal.savgol_coeffs(N + 1, nu, deriv=nu, delta=Ts, use='dot')``), N = round(tau / Ts).
+Because w^(nu) = F exactly between samples when F is constant, and the kernel is exact on
+polynomials of degree nu, F_est is exact for constant F and any held input.  The window at step k
+uses z_{k-N..k} and inputs up to u_{k-1}; u_k is computed from F_est_k afterwards.
+
+Two implementations: :func:`f_estimate_batch` (reference, scipy) and :class:`RecursiveFEstimator`
+(O(1) per step with nu + 1 sliding moment sums over a ring buffer, re-basing P now and then).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_coeffs
+
+__all__ = [
+    "window_samples",
+    "estimator_weights",
+    "noise_gain",
+    "held_input_integral",
+    "f_estimate_batch",
+    "RecursiveFEstimator",
+    "continuous_f_estimate",
+]
+
+
+def window_samples(tau: float, ts: float, nu: int) -> int:
+    """N = round(tau / Ts), the window length in sample intervals (N + 1 samples enter).
+
+    Raises ValueError when the window is too short to fit a polynomial of order nu (the paper's
+    tau = 0.25 ms is less than one 5 ms sample).
+    """
+    if nu not in (1, 2):
+        raise ValueError(f"nu must be 1 or 2, got {nu}")
+    if ts <= 0.0 or tau <= 0.0:
+        raise ValueError(f"tau and Ts must be positive, got tau={tau}, Ts={ts}")
+    n = int(round(tau / ts))
+    if n < nu:
+        raise ValueError(
+            f"window tau={tau} s gives N={n} samples at Ts={ts} s; need N >= nu={nu} "
+            f"(tau >= {nu * ts} s)"
+        )
+    return n
+
+
+def estimator_weights(n: int, nu: int, ts: float) -> np.ndarray:
+    """Savitzky-Golay weights c_0..c_N (oldest first) of derivative nu, order nu, at the centre."""
+    return savgol_coeffs(n + 1, nu, deriv=nu, delta=ts, use="dot")
+
+
+def noise_gain(tau: float, ts: float, nu: int) -> float:
+    """White-noise amplification of the z-part: sqrt(sum c_j^2) (std of F_est per unit std of z).
+
+    At Ts = 5 ms, nu = 2: about 2.7e3 (N = 10), 534 (N = 20), 58 (N = 50).
+    """
+    n = window_samples(tau, ts, nu)
+    return float(np.sqrt(np.sum(estimator_weights(n, nu, ts) ** 2)))
+
+
+def held_input_integral(u: np.ndarray, ts: float, nu: int) -> np.ndarray:
+    """P_k, the nu-fold integral of the zero-order-held input, P_0 = 0 (and V_0 = 0 for nu = 2).
+
+    ``P[k]`` uses u[0..k-1]: u[k] is held over [t_k, t_{k+1}].
+    """
+    u = np.asarray(u, dtype=float)
+    p = np.zeros(len(u))
+    if nu == 1:
+        p[1:] = np.cumsum(ts * u[:-1])
+        return p
+    v = np.zeros(len(u))
+    v[1:] = np.cumsum(ts * u[:-1])
+    # P_{k+1} = P_k + Ts V_k + Ts^2 u_k / 2
+    p[1:] = np.cumsum(ts * v[:-1] + 0.5 * ts * ts * u[:-1])
+    return p
+
+
+def f_estimate_batch(z, u, ts: float, tau: float, alpha: float, nu: int) -> np.ndarray:
+    """Reference implementation: F_est_k for every k (NaN while k < N).
+
+    z[k] is the output sampled at t_k; u[k] the input held over [t_k, t_{k+1}] (so F_est[k] uses
+    u[0..k-1] only: u[k] may be computed from F_est[k]).
+    """
+    z = np.asarray(z, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if z.shape != u.shape:
+        raise ValueError("z and u must have the same length")
+    n = window_samples(tau, ts, nu)
+    c = estimator_weights(n, nu, ts)
+    out = np.full(len(z), np.nan)
+    if len(z) <= n:
+        return out
+    # Window-local integral of the held input (P = V = 0 at the window's oldest sample): it differs
+    # from the global P of the notes by a polynomial of degree < nu in time, which the kernel
+    # annihilates, and it does not grow with the run length (no round-off growth).
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    zw = sliding_window_view(z, n + 1)  # row i: z[i..i+n], window ending at k = i + n
+    uw = sliding_window_view(u, n + 1)[:, :-1]  # u[i..i+n-1] (u[k] not used)
+    p = np.zeros_like(zw)
+    if nu == 1:
+        p[:, 1:] = np.cumsum(ts * uw, axis=1)
+    else:
+        v = np.zeros_like(zw)
+        v[:, 1:] = np.cumsum(ts * uw, axis=1)
+        p[:, 1:] = np.cumsum(ts * v[:, :-1] + 0.5 * ts * ts * uw, axis=1)
+    out[n:] = (zw - alpha * p) @ c
+    return out
+
+
+def continuous_f_estimate(z_fun, u_fun, t: float, tau: float, alpha: float, nu: int) -> float:
+    """The continuous integrals of the notes evaluated by adaptive quadrature (for tests).
+
+    z_fun, u_fun: callables of absolute time.
+    """
+    from scipy.integrate import quad
+
+    t0 = t - tau
+
+    if nu == 1:
+        def integrand(s):
+            return (tau - 2 * s) * z_fun(t0 + s) + alpha * s * (tau - s) * u_fun(t0 + s)
+
+        val, _ = quad(integrand, 0.0, tau, limit=200, epsabs=1e-13, epsrel=1e-12)
+        return -6.0 / tau**3 * val
+    if nu == 2:
+        iz, _ = quad(lambda s: (tau**2 - 6 * tau * s + 6 * s * s) * z_fun(t0 + s), 0.0, tau,
+                     limit=200, epsabs=1e-13, epsrel=1e-12)
+        iu, _ = quad(lambda s: (tau - s) ** 2 * s * s * u_fun(t0 + s), 0.0, tau,
+                     limit=200, epsabs=1e-13, epsrel=1e-12)
+        return 60.0 / tau**5 * iz - 30.0 * alpha / tau**5 * iu
+    raise ValueError(f"nu must be 1 or 2, got {nu}")
+
+
+@dataclass
+class _Integrator:
+    """nu-fold integral of the held input; p is P, v is V (only for nu = 2)."""
+
+    nu: int
+    ts: float
+    p: float = 0.0
+    v: float = 0.0
+
+    def advance(self, u_prev: float) -> None:
+        ts = self.ts
+        if self.nu == 1:
+            self.p += ts * u_prev
+        else:
+            self.p += ts * self.v + 0.5 * ts * ts * u_prev
+            self.v += ts * u_prev
+
+
+class RecursiveFEstimator:
+    """O(1)-per-step algebraic estimator of F (same output as :func:`f_estimate_batch`).
+
+    The SG weights are a polynomial of degree nu in the centred index x_j = j - N/2, so
+    F_est = sum_m a_m S_m with the sliding moment sums S_m = sum_j x_j^m w_j (m = 0..nu: two sums
+    for nu = 1, three for nu = 2), updated in O(1) when the window slides (binomial shift).
+    A ring buffer of the last N + 1 w values gives the sample that leaves.  Every ``rebase_every``
+    steps, P (and V) is re-based: the kernel annihilates polynomials of degree < nu in time, so
+    subtracting a constant (nu = 1) or an affine function of time (nu = 2) from P changes no
+    estimate; the stored w are shifted accordingly and the sums are recomputed exactly (this also
+    clears accumulated round-off).  Amortised cost O(1 + N / rebase_every).
+
+    Call :meth:`update` once per sample with the new output z_k and the input u_{k-1} that was held
+    over [t_{k-1}, t_k] (0.0 or None at the first sample).  It returns F_est_k, or None while the
+    window is not full (fewer than N + 1 samples).
+    """
+
+    def __init__(self, nu: int, ts: float, tau: float, alpha: float, rebase_every: int = 64):
+        self.nu = int(nu)
+        self.ts = float(ts)
+        self.tau = float(tau)
+        self.alpha = float(alpha)
+        self.n = window_samples(tau, ts, nu)
+        self.rebase_every = max(1, int(rebase_every))
+        n = self.n
+        x = np.arange(n + 1) - n / 2.0
+        self._x = x
+        c = estimator_weights(n, self.nu, self.ts)
+        vander = np.vander(x, self.nu + 1, increasing=True)  # columns x^0..x^nu
+        a, *_ = np.linalg.lstsq(vander, c, rcond=None)
+        self._a = a  # c_j = sum_m a_m x_j^m (exact: SG weights are polynomial in j)
+        self._x_old = -n / 2.0
+        self._x_new = n / 2.0
+        self.reset()
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.vander(self._x, self.nu + 1, increasing=True) @ self._a
+
+    def reset(self) -> None:
+        self._int = _Integrator(self.nu, self.ts)
+        self._buf = np.zeros(self.n + 1)  # w values, ring
+        self._head = 0  # index of the oldest sample once full
+        self._count = 0
+        self._s = np.zeros(self.nu + 1)
+        self._since_rebase = 0
+        self.last = None
+
+    def _recompute(self) -> None:
+        """Exact moment sums from the ring buffer (oldest first)."""
+        w = np.roll(self._buf, -self._head)
+        self._s = np.array([np.dot(self._x**m, w) for m in range(self.nu + 1)])
+
+    def _rebase(self) -> None:
+        integ = self._int
+        n = self.n
+        # buffer ages: oldest at offset 0 (time t_k - N Ts) .. newest at offset N (time t_k)
+        ages = (n - np.arange(n + 1)) * self.ts  # t_k - t_i
+        order = (self._head + np.arange(n + 1)) % (n + 1)
+        if self.nu == 1:
+            # P~ = P - P_k; w~ = w + alpha P_k
+            self._buf[order] += self.alpha * integ.p
+            integ.p = 0.0
+        else:
+            # P~(t) = P(t) - P_k - V_k (t - t_k); V~ = V - V_k; w~_i = w_i + alpha (P_k - V_k age_i)
+            self._buf[order] += self.alpha * (integ.p - integ.v * ages)
+            integ.p = 0.0
+            integ.v = 0.0
+        self._recompute()
+        self._since_rebase = 0
+
+    def update(self, z: float, u_prev: float | None = 0.0) -> float | None:
+        if self._count > 0:
+            self._int.advance(0.0 if u_prev is None else float(u_prev))
+        w_new = float(z) - self.alpha * self._int.p
+        n = self.n
+        if self._count < n + 1:
+            self._buf[self._count] = w_new
+            self._count += 1
+            if self._count < n + 1:
+                return None
+            self._head = 0
+            self._recompute()
+        else:
+            w_old = self._buf[self._head]
+            self._buf[self._head] = w_new
+            self._head = (self._head + 1) % (n + 1)
+            s = self._s
+            xo, xn = self._x_old, self._x_new
+            # sums over the samples that stay, then shift their index by -1
+            t0 = s[0] - w_old
+            t1 = s[1] - xo * w_old
+            if self.nu == 1:
+                self._s = np.array([t0 + w_new, t1 - t0 + xn * w_new])
+            else:
+                t2 = s[2] - xo * xo * w_old
+                self._s = np.array(
+                    [t0 + w_new, t1 - t0 + xn * w_new, t2 - 2.0 * t1 + t0 + xn * xn * w_new]
+                )
+            self._since_rebase += 1
+            if self._since_rebase >= self.rebase_every:
+                self._rebase()
+        f = float(np.dot(self._a, self._s))
+        self.last = f
+        return f
+
+    @property
+    def ready(self) -> bool:
+        return self._count >= self.n + 1
+
+    @property
+    def lag(self) -> float:
+        """Delay of the estimate on a ramp in F: tau / 2 = N Ts / 2 [s]."""
+        return 0.5 * self.n * self.ts

@@ -1,0 +1,302 @@
+"""A test track defined by curvature segments, and its friction-ellipse speed profile (pure math).
+
+The paper's reference is a recorded drive of a real car on a race track; without that data the
+project drives the nominal plant around this track (``components/driver.py``), records the drive
+and rebuilds the reference from the recording as the paper does (``components/reference.py``).
+
+Geometry: a closed circuit of straights, clothoids (curvature linear in arc length) and arcs,
+about 1.3 km, radii 40-150 m, curvature continuous (every corner is clothoid - arc - clothoid).
+Heading is exact (piecewise quadratic in s); X, Y are integrated with Simpson's rule per grid step
+(error O(ds^5) per step), so the circuit closes to better than a millimetre.
+
+Speed profile: v_lim = min(v_max, sqrt(ay_max / |kappa|)), then a forward pass (acceleration
+limited by ax_accel sqrt(1 - (ay / ay_max)^2)) and a backward pass (braking limited by
+ax_brake sqrt(1 - (ay / ay_max)^2)): the friction ellipse (ax / ax_lim)^2 + (ay / ay_max)^2 <= 1.
+On a closed track the passes run over three laps and the middle one is kept (periodic profile).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+G = 9.81  # [m/s^2]
+
+__all__ = ["Segment", "straight", "arc", "clothoid", "corner", "Track", "speed_profile",
+           "test_track", "G"]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Curvature linear in arc length over the segment: kappa(s) = k0 + (k1 - k0) s / length."""
+
+    kind: str  # "straight" | "clothoid" | "arc"
+    length: float  # [m]
+    k0: float = 0.0  # [1/m] curvature at the start (positive: turning left)
+    k1: float = 0.0  # [1/m] curvature at the end
+
+    def __post_init__(self):
+        if self.length <= 0.0:
+            raise ValueError(f"segment length must be positive, got {self.length}")
+
+    @property
+    def heading_change(self) -> float:
+        """[rad] int kappa ds = (k0 + k1) L / 2."""
+        return 0.5 * (self.k0 + self.k1) * self.length
+
+
+def straight(length: float) -> Segment:
+    return Segment("straight", length, 0.0, 0.0)
+
+
+def arc(length: float, radius: float) -> Segment:
+    """Arc of signed radius (positive: left turn)."""
+    return Segment("arc", length, 1.0 / radius, 1.0 / radius)
+
+
+def clothoid(length: float, k0: float, k1: float) -> Segment:
+    return Segment("clothoid", length, k0, k1)
+
+
+def corner(radius: float, angle_deg: float, clothoid_length: float) -> list[Segment]:
+    """Clothoid in, arc, clothoid out turning by angle_deg (sign: left positive) at |radius|.
+
+    The clothoids each turn by L_c / (2 R), so the arc length is |angle| R - L_c.
+    """
+    theta = math.radians(abs(angle_deg))
+    r = abs(radius)
+    la = theta * r - clothoid_length
+    if la <= 0.0:
+        raise ValueError("clothoids longer than the corner")
+    k = math.copysign(1.0 / r, angle_deg)
+    return [clothoid(clothoid_length, 0.0, k), Segment("arc", la, k, k),
+            clothoid(clothoid_length, k, 0.0)]
+
+
+def _heading_in_segment(seg: Segment, u: np.ndarray) -> np.ndarray:
+    """Heading change from the segment start at local arc length u."""
+    return seg.k0 * u + 0.5 * (seg.k1 - seg.k0) * u * u / seg.length
+
+
+@dataclass
+class Track:
+    """Geometry sampled every ``ds`` metres; ``closed`` tracks wrap the arc length.
+
+    Attributes (arrays on the grid): s, x, y, psi (heading), kappa; plus v (speed profile) when a
+    profile was computed.  Functions of arc length: :meth:`X`, :meth:`Y`, :meth:`psi_at`,
+    :meth:`kappa_at`, :meth:`v_at`.
+    """
+
+    segments: list[Segment]
+    ds: float = 0.1
+    x0: float = 0.0
+    y0: float = 0.0
+    psi0: float = 0.0
+    closed: bool = True
+    v: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        lengths = np.array([s.length for s in self.segments])
+        self.seg_start = np.concatenate([[0.0], np.cumsum(lengths)])
+        self.length = float(self.seg_start[-1])
+        n = max(2, int(math.ceil(self.length / self.ds)))
+        self.s = np.linspace(0.0, self.length, n + 1)
+        self.ds = self.length / n
+        self.psi = self._psi_exact(self.s)
+        self.kappa = self._kappa_exact(self.s)
+        # Simpson per step with the exact heading at both ends and the midpoint
+        mid = self._psi_exact(0.5 * (self.s[:-1] + self.s[1:]))
+        h = self.ds / 6.0
+        dx = h * (np.cos(self.psi[:-1]) + 4.0 * np.cos(mid) + np.cos(self.psi[1:]))
+        dy = h * (np.sin(self.psi[:-1]) + 4.0 * np.sin(mid) + np.sin(self.psi[1:]))
+        self.x = self.x0 + np.concatenate([[0.0], np.cumsum(dx)])
+        self.y = self.y0 + np.concatenate([[0.0], np.cumsum(dy)])
+
+    # ----- exact heading and curvature
+    def _locate(self, s: np.ndarray) -> np.ndarray:
+        idx = np.searchsorted(self.seg_start, s, side="right") - 1
+        return np.clip(idx, 0, len(self.segments) - 1)
+
+    def _psi_exact(self, s: np.ndarray) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        start_psi = self.psi0 + np.concatenate(
+            [[0.0], np.cumsum([seg.heading_change for seg in self.segments])])
+        idx = self._locate(s)
+        out = np.empty_like(s)
+        for i, seg in enumerate(self.segments):
+            m = idx == i
+            if np.any(m):
+                out[m] = start_psi[i] + _heading_in_segment(seg, s[m] - self.seg_start[i])
+        return out
+
+    def _kappa_exact(self, s: np.ndarray) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        idx = self._locate(s)
+        k0 = np.array([seg.k0 for seg in self.segments])[idx]
+        k1 = np.array([seg.k1 for seg in self.segments])[idx]
+        ln = np.array([seg.length for seg in self.segments])[idx]
+        u = s - self.seg_start[idx]
+        return k0 + (k1 - k0) * u / ln
+
+    # ----- functions of arc length
+    def _wrap(self, s):
+        s = np.asarray(s, dtype=float)
+        return np.mod(s, self.length) if self.closed else np.clip(s, 0.0, self.length)
+
+    def X(self, s):
+        return np.interp(self._wrap(s), self.s, self.x)
+
+    def Y(self, s):
+        return np.interp(self._wrap(s), self.s, self.y)
+
+    def psi_at(self, s):
+        """Heading [rad], continuous over laps on a closed track (adds 2 pi k per lap)."""
+        s = np.asarray(s, dtype=float)
+        laps = np.floor(s / self.length) if self.closed else 0.0
+        total = self.psi[-1] - self.psi[0]
+        return self._psi_exact(self._wrap(s)) + laps * total
+
+    def kappa_at(self, s):
+        return self._kappa_exact(self._wrap(s))
+
+    def v_at(self, s):
+        if self.v is None:
+            raise ValueError("no speed profile: call speed_profile(track, ...) first")
+        return np.interp(self._wrap(s), self.s, self.v)
+
+    def dv_ds_at(self, s):
+        """dv/ds of the profile [1/s] (finite differences on the grid)."""
+        if self.v is None:
+            raise ValueError("no speed profile")
+        g = np.gradient(self.v, self.s)
+        return np.interp(self._wrap(s), self.s, g)
+
+    @property
+    def closure_error(self) -> float:
+        """[m] distance between the end and the start of the curve."""
+        return float(math.hypot(self.x[-1] - self.x[0], self.y[-1] - self.y[0]))
+
+    def lap_time(self) -> float:
+        """[s] int ds / v over one lap."""
+        v = self.v
+        return float(np.sum(self.ds * 2.0 / (v[:-1] + v[1:])))
+
+    def nearest(self, x: float, y: float, s_guess: float | None = None, window: float = 30.0) -> float:
+        """Arc length of the grid point nearest to (x, y); searched in +-window around s_guess."""
+        if s_guess is None:
+            i = int(np.argmin((self.x - x) ** 2 + (self.y - y) ** 2))
+            return float(self.s[i])
+        n = len(self.s) - 1
+        i0 = int(round(self._wrap(s_guess) / self.ds))
+        w = int(math.ceil(window / self.ds))
+        idx = np.arange(i0 - w, i0 + w + 1)
+        idx_w = np.mod(idx, n) if self.closed else np.clip(idx, 0, n)
+        d = (self.x[idx_w] - x) ** 2 + (self.y[idx_w] - y) ** 2
+        j = int(np.argmin(d))
+        # keep the lap count of s_guess
+        return float(s_guess + (idx[j] - i0) * self.ds + (i0 * self.ds - self._wrap(s_guess)))
+
+
+def speed_profile(track: Track, ay_max: float, ax_accel: float, ax_brake: float,
+                  v_max: float, v_min: float = 0.0) -> np.ndarray:
+    """Friction-ellipse speed profile [m/s] on the track grid (stored in ``track.v``, returned).
+
+    ay_max: lateral limit [m/s^2]; ax_accel / ax_brake: longitudinal limits [m/s^2] (positive).
+    """
+    kappa = np.abs(track.kappa)
+    with np.errstate(divide="ignore"):
+        v_lim = np.minimum(v_max, np.sqrt(ay_max / np.maximum(kappa, 1e-12)))
+    v_lim = np.maximum(v_lim, v_min)
+    laps = 3 if track.closed else 1
+    n = len(v_lim) - 1
+    vl = np.concatenate([v_lim[:-1]] * laps + [v_lim[-1:]]) if track.closed else v_lim.copy()
+    kk = np.concatenate([kappa[:-1]] * laps + [kappa[-1:]]) if track.closed else kappa
+    ds = track.ds
+    v = vl.copy()
+
+    def avail(vi, ki, a_lim):
+        r = vi * vi * ki / ay_max
+        return a_lim * math.sqrt(max(0.0, 1.0 - r * r))
+
+    for i in range(len(v) - 1):  # forward: acceleration
+        cap = math.sqrt(v[i] ** 2 + 2.0 * avail(v[i], kk[i], ax_accel) * ds)
+        if v[i + 1] > cap:
+            v[i + 1] = cap
+    for i in range(len(v) - 2, -1, -1):  # backward: braking
+        cap = math.sqrt(v[i + 1] ** 2 + 2.0 * avail(v[i + 1], kk[i + 1], ax_brake) * ds)
+        if v[i] > cap:
+            v[i] = cap
+    if track.closed:
+        v = v[n:2 * n + 1].copy()
+    track.v = v
+    return v
+
+
+# ----------------------------------------------------------------------------- the test track
+
+#: (radius [m], turn [deg], clothoid length [m]) of the five corners; signs: left positive.
+CORNERS = [
+    (150.0, 90.0, 40.0),
+    (60.0, 120.0, 30.0),
+    (40.0, -60.0, 25.0),
+    (80.0, 120.0, 30.0),
+    (100.0, 90.0, 35.0),
+]
+
+
+def _layout(a: float, b: float, c: float) -> list[Segment]:
+    """Straights a (start), b and c are solved for closure; the others are fixed."""
+    fixed = [120.0, None, 60.0, None]
+    segs = [straight(a)]
+    for i, (r, ang, lc) in enumerate(CORNERS):
+        segs += corner(r, ang, lc)
+        if i == 0:
+            segs.append(straight(fixed[0]))
+        elif i == 1:
+            segs.append(straight(b))
+        elif i == 2:
+            segs.append(straight(fixed[2]))
+        elif i == 3:
+            segs.append(straight(c))
+    return segs
+
+
+def _solve_closure() -> list[Segment]:
+    """Straight lengths b and c close the circuit in position (heading closes by construction:
+    the corners turn by 360 degrees in total); a is set for a ~1.3 km lap."""
+    from scipy.optimize import fsolve
+
+    a = 170.0
+
+    def resid(bc):
+        tr = Track(_layout(a, abs(bc[0]) + 1.0, abs(bc[1]) + 1.0), ds=1.0)
+        return [tr.x[-1] - tr.x[0], tr.y[-1] - tr.y[0]]
+
+    sol = fsolve(resid, [100.0, 100.0], xtol=1e-13)
+    return _layout(a, abs(sol[0]) + 1.0, abs(sol[1]) + 1.0)
+
+
+_SEGMENTS: list[Segment] | None = None
+
+#: Profiles: lateral limit, acceleration and braking limits [m/s^2], speed limits [m/s].
+VARIANTS = {
+    "normal": dict(ay_max=0.6 * G, ax_accel=2.0, ax_brake=4.0, v_max=30.0, v_min=15.0),
+    "hard": dict(ay_max=0.8 * G, ax_accel=2.5, ax_brake=6.0, v_max=30.0, v_min=15.0),
+}
+
+
+def test_track(variant: str = "normal", ds: float = 0.1) -> Track:
+    """The closed test track with its speed profile ("normal": ~0.6 g peak, "hard": ~0.8 g)."""
+    global _SEGMENTS
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown track variant {variant!r} (known: {', '.join(VARIANTS)})")
+    if _SEGMENTS is None:
+        _SEGMENTS = _solve_closure()
+    tr = Track(list(_SEGMENTS), ds=ds)
+    speed_profile(tr, **VARIANTS[variant])
+    return tr
+
+
+test_track.__test__ = False  # not a pytest test

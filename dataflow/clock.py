@@ -1,0 +1,119 @@
+"""The synchronization clock: the only code in dataflow that reads a wall clock.
+
+It decides the *horizon*, the last tick the executors may run:
+
+- ``sim``: lockstep as fast as possible.  The horizon stays ``window`` ticks ahead of the slowest
+  process, which bounds buffering without a barrier per tick (the ticks themselves ride on the
+  data, see :mod:`dataflow.executor`).
+- ``realtime``: tick k is released at ``start + k * period / speed`` of the wall clock; a tick that
+  completes after its deadline (the release of the next tick) is an overrun, counted, reported at
+  the end and recorded (``clock/overrun``).  A late clock keeps its schedule: the ticks behind are
+  released at once, so the run catches up rather than drifting.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["Clock", "wall_ns", "monotonic_ns", "Overruns"]
+
+
+def wall_ns() -> int:
+    """Wall-clock time [ns since the epoch] (run ids, file names, log metadata)."""
+    return time.time_ns()
+
+
+def monotonic_ns() -> int:
+    return time.monotonic_ns()
+
+
+def sleep_until(deadline_ns: int) -> None:
+    d = deadline_ns - time.monotonic_ns()
+    if d > 0:
+        time.sleep(d / 1e9)
+
+
+@dataclass
+class Overruns:
+    count: int = 0
+    worst_ns: int = 0
+    events: list = field(default_factory=list)   # (tick, late_ns), the first ones
+
+    def add(self, tick: int, late_ns: int) -> None:
+        self.count += 1
+        self.worst_ns = max(self.worst_ns, late_ns)
+        if len(self.events) < 10_000:
+            self.events.append((tick, late_ns))
+
+
+class Clock:
+    """Horizon keeper for one run."""
+
+    def __init__(self, mode: str, period_ns: int, n_ticks: int, *, speed: float = 1.0, window: int = 256):
+        if mode not in ("sim", "realtime"):
+            raise ValueError(f"unknown clock mode {mode!r}")
+        self.mode = mode
+        self.period_ns = period_ns
+        self.n_ticks = n_ticks
+        self.speed = speed
+        self.window = window
+        self.start_ns: int | None = None
+        self.released = -1
+        self.overruns = Overruns()
+        self._checked = -1     # realtime: last tick whose deadline was checked
+        self.paused = False
+
+    @property
+    def realtime(self) -> bool:
+        return self.mode == "realtime"
+
+    def start(self) -> None:
+        self.start_ns = time.monotonic_ns()
+
+    def release_time(self, tick: int) -> int:
+        assert self.start_ns is not None
+        return self.start_ns + int(tick * self.period_ns / self.speed)
+
+    def horizon(self, progress: int) -> int:
+        """The last tick that may run, given that every process completed ``progress``."""
+        if self.mode == "sim":
+            h = progress + self.window
+        else:
+            now = time.monotonic_ns()
+            h = self.released
+            while h + 1 < self.n_ticks and self.release_time(h + 1) <= now:
+                h += 1
+        self.released = min(max(self.released, h), self.n_ticks - 1)
+        return self.released
+
+    def next_release_ns(self) -> int | None:
+        """Realtime: when the next tick is due (monotonic ns); None when all are released."""
+        if self.mode != "realtime" or self.released + 1 >= self.n_ticks:
+            return None
+        return self.release_time(self.released + 1)
+
+    def wait_next(self, timeout_s: float | None = None) -> None:
+        nxt = self.next_release_ns()
+        if nxt is None:
+            return
+        if timeout_s is not None:
+            nxt = min(nxt, time.monotonic_ns() + int(timeout_s * 1e9))
+        sleep_until(nxt)
+
+    def completed(self, progress: int) -> list[tuple[int, int]]:
+        """Realtime: note that ticks up to ``progress`` are done; return the new overruns."""
+        if self.mode != "realtime" or progress <= self._checked:
+            return []
+        now = time.monotonic_ns()
+        late = []
+        for k in range(self._checked + 1, progress + 1):
+            deadline = self.release_time(k + 1)
+            if now > deadline:
+                self.overruns.add(k, now - deadline)
+                late.append((k, now - deadline))
+        self._checked = progress
+        return late
+
+    def elapsed_s(self) -> float:
+        return 0.0 if self.start_ns is None else (time.monotonic_ns() - self.start_ns) / 1e9

@@ -1,0 +1,274 @@
+"""Runs the components of one process, tick by tick, in lockstep with the rest of the graph.
+
+There is no barrier per tick.  The tick rides on the data: every component, on every tick it is
+due, publishes each of its outputs stamped with the tick (a sample, or a "nothing this tick"
+marker), and steps as soon as every input it depends on for that tick has arrived (a delayed edge
+depends on an earlier tick).  The order of work inside a tick follows the graph, and a step's
+outputs depend only on its params and its inputs, so the run is deterministic whatever the
+arrival order or the placement of components in processes.
+
+The only thing this module hears from the clock is the *horizon*: the last tick it may run.  In
+``sim`` mode the horizon runs a window ahead of the slowest process (flow control); in
+``realtime`` mode it is released tick by tick at the wall-clock pace.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Callable, Iterable
+
+from .component import Component, Inputs
+from .message import Message
+from .sample import Sample
+
+__all__ = ["Node", "InBuffer", "OutPort", "Executor", "StepError"]
+
+
+class StepError(RuntimeError):
+    """A component raised, or returned something the runtime cannot publish."""
+
+    def __init__(self, component: str, tick: int, t: int, message: str):
+        super().__init__(f"component {component!r} failed at tick {tick} (t={t / 1e9:.3f} s): {message}")
+        self.component = component
+        self.tick = tick
+        self.t = t
+        self.detail = message
+
+
+class InBuffer:
+    """One input port of one component: the queue of (producer tick, sample or None) entries."""
+
+    __slots__ = ("port", "topic", "policy", "tolerance", "delay", "src_period", "queue", "received",
+                 "held", "pending")
+
+    def __init__(self, port: str, topic: str, policy: str, *, delay: int = 0, src_period: int = 1,
+                 tolerance: int = 0):
+        self.port = port
+        self.topic = topic
+        self.policy = policy
+        self.tolerance = tolerance
+        self.delay = delay
+        self.src_period = src_period
+        self.queue: deque = deque()
+        self.received = -1          # newest producer tick received (sample or marker)
+        self.held: Sample | None = None
+        self.pending: deque = deque()  # sync: samples not matched yet
+
+    def required(self, tick: int) -> int:
+        """The producer tick this input must have received before the consumer runs ``tick``."""
+        j = tick - self.delay
+        if j < 0:
+            return -1
+        p = self.src_period
+        return j - j % p
+
+    def push(self, tick: int, sample: Sample | None) -> None:
+        self.queue.append((tick, sample))
+        self.received = tick
+
+    def take(self, tick: int) -> list[Sample]:
+        """Pop and return the samples that belong to steps up to ``tick``."""
+        req = self.required(tick)
+        q = self.queue
+        out = []
+        while q and q[0][0] <= req:
+            s = q.popleft()[1]
+            if s is not None:
+                out.append(s)
+        return out
+
+
+class OutPort:
+    """One output port: its consumers in this process, and an optional remote sink."""
+
+    __slots__ = ("name", "type", "topic", "seq", "local", "remote")
+
+    def __init__(self, name: str, type: type[Message], topic: str):
+        self.name = name
+        self.type = type
+        self.topic = topic
+        self.seq = 0
+        self.local: list[InBuffer] = []
+        self.remote: Callable[[int, Sample | None], None] | None = None
+
+
+class Node:
+    """A component with its input buffers and output ports, as the executor runs it."""
+
+    def __init__(self, comp: Component, period: int, inputs: list[InBuffer], n_ticks: int,
+                 tick_ns: int):
+        self.comp = comp
+        self.name = comp.name
+        self.period = period
+        self.tick_ns = tick_ns
+        self.inputs = inputs
+        self.outputs: dict[str, OutPort] = {
+            name: OutPort(name, o.type, f"{comp.name}/{name}") for name, o in comp.outputs_spec.items()}
+        self.out_list = list(self.outputs.values())
+        self.next_tick = 0
+        self.n_ticks = n_ticks
+        self.triggers = [b for b in inputs if b.policy == "trigger"]
+        self.syncs = [b for b in inputs if b.policy == "sync"]
+        self.steps = 0
+
+    @property
+    def done(self) -> bool:
+        return self.next_tick >= self.n_ticks
+
+    def ready(self) -> bool:
+        k = self.next_tick
+        for b in self.inputs:
+            if b.received < b.required(k):
+                return False
+        return True
+
+    def run_tick(self) -> None:
+        """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance."""
+        k = self.next_tick
+        now = k * self.tick_ns
+        values: dict[str, Any] = {}
+        new = []
+        for b in self.inputs:
+            got = b.take(k)
+            if got:
+                new.append(b.port)
+            pol = b.policy
+            if pol == "fifo":
+                values[b.port] = got
+            elif pol == "sync":
+                b.pending.extend(got)
+            else:
+                if got:
+                    b.held = got[-1]
+                values[b.port] = b.held
+        run = True
+        if self.triggers:
+            run = any(b.port in new for b in self.triggers)
+        if run and self.syncs:
+            matched = _match(self.syncs)
+            if matched is None:
+                run = False
+            else:
+                values.update(matched)
+        result = None
+        if run:
+            try:
+                result = self.comp.step(now, Inputs(values, new))
+            except Exception as exc:
+                raise StepError(self.name, k, now, f"{type(exc).__name__}: {exc}") from exc
+            self.steps += 1
+        self.publish(k, now, result)
+        self.next_tick = k + self.period
+
+    def publish(self, k: int, now: int, result: dict | None) -> None:
+        if result:
+            extra = set(result) - self.outputs.keys()
+            if extra:
+                raise StepError(self.name, k, now, f"step returned unknown output port(s) {sorted(extra)}"
+                                f" (declared: {', '.join(self.outputs) or 'none'})")
+        for out in self.out_list:
+            v = result.get(out.name) if result else None
+            s: Sample | None = None
+            if v is not None:
+                if isinstance(v, Sample):
+                    t, msg = int(v.t), v.value
+                else:
+                    t, msg = now, v
+                if type(msg) is not out.type:
+                    raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
+                                    f"got {type(msg).__name__}")
+                s = Sample(t, out.seq, msg)
+                out.seq += 1
+            for b in out.local:
+                b.push(k, s)
+            if out.remote is not None:
+                out.remote(k, s)
+
+
+def _match(syncs: list[InBuffer]) -> dict[str, Sample] | None:
+    """Newest time present on every sync input (within tolerance); drops what is older."""
+    first = syncs[0]
+    for cand in reversed(first.pending):
+        t = cand.t
+        picked = {first.port: cand}
+        for b in syncs[1:]:
+            hit = None
+            for s in reversed(b.pending):
+                if abs(s.t - t) <= max(b.tolerance, first.tolerance):
+                    hit = s
+                    break
+            if hit is None:
+                break
+            picked[b.port] = hit
+        else:
+            for b in syncs:
+                lim = picked[b.port].t
+                while b.pending and b.pending[0].t <= lim:
+                    b.pending.popleft()
+            return picked
+    return None
+
+
+class Executor:
+    """The nodes of one process in topological order, and the topic routing into them."""
+
+    def __init__(self, nodes: list[Node], n_ticks: int):
+        self.nodes = nodes
+        self.n_ticks = n_ticks
+        self.by_topic: dict[str, list[InBuffer]] = {}
+        for n in nodes:
+            for b in n.inputs:
+                self.by_topic.setdefault(b.topic, []).append(b)
+
+    def connect_local(self) -> None:
+        """Wire outputs to the inputs of this process that read them."""
+        for n in self.nodes:
+            for out in n.out_list:
+                out.local = self.by_topic.get(out.topic, [])
+
+    def remote_topics(self) -> list[str]:
+        local = {o.topic for n in self.nodes for o in n.out_list}
+        return sorted(t for t in self.by_topic if t not in local)
+
+    def deliver(self, topic: str, tick: int, sample: Sample | None) -> None:
+        for b in self.by_topic.get(topic, ()):
+            b.push(tick, sample)
+
+    @property
+    def progress(self) -> int:
+        """The last tick every node of this process has completed (-1 before tick 0)."""
+        if not self.nodes:
+            return self.n_ticks - 1
+        return min(min(n.next_tick, self.n_ticks) for n in self.nodes) - 1
+
+    @property
+    def done(self) -> bool:
+        return all(n.done for n in self.nodes)
+
+    def run_ready(self, horizon: int) -> int:
+        """Run every step that is ready and within ``horizon``; return how many ran."""
+        ran = 0
+        nodes = self.nodes
+        while True:
+            before = ran
+            for n in nodes:
+                if n.next_tick <= horizon and n.next_tick < n.n_ticks and n.ready():
+                    n.run_tick()
+                    ran += 1
+            if ran == before:
+                return ran
+
+    def stalled_report(self) -> str:
+        parts = []
+        for n in self.nodes:
+            if n.done:
+                continue
+            waiting = [b.topic for b in n.inputs if b.received < b.required(n.next_tick)]
+            parts.append(f"{n.name} at tick {n.next_tick} waits for {', '.join(waiting) or 'the clock'}")
+        return "; ".join(parts)
+
+    def setup_all(self, items: Iterable[Node] | None = None) -> None:
+        for n in items or self.nodes:
+            n.comp.setup()
+        for n in items or self.nodes:
+            n.comp.reset()

@@ -1,0 +1,533 @@
+"""Graph files: YAML -> validated, frozen objects.
+
+Every error is a :class:`GraphError` whose text is one line naming the file, the line and the
+key: ``graphs/sil.yaml:14: components.controller.params.kpp: unknown param (known: kp, ki)``.
+Nothing runs and nothing is written before a graph validates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import importlib
+import pathlib
+import re
+import sys
+from typing import Any
+
+import yaml
+
+from .component import POLICIES, Component, Input
+from .params import ParamError, build_params
+from .units import parse_duration
+
+__all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
+           "parse_graph", "parse_set", "RECORDER"]
+
+RECORDER = "recorder"
+_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+_TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host"}
+_CLOCK_KEYS = {"period", "duration", "mode", "speed", "window"}
+_RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size"}
+_COMP_KEYS = {"type", "params", "inputs", "period", "process", "host", "description"}
+_INPUT_KEYS = {"from", "delay", "policy", "tolerance"}
+
+
+class GraphError(ValueError):
+    """A graph that cannot run; ``str()`` is one line: ``file:line: key: message``."""
+
+    def __init__(self, file: str, line: int | None, key: str, message: str):
+        where = f"{file}:{line}" if line else file
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+        self.file, self.line, self.key, self.message = file, line, key, message
+
+
+@dataclasses.dataclass(frozen=True)
+class ClockSpec:
+    period_ns: int = 5_000_000
+    duration_ns: int = 10_000_000_000
+    mode: str = "sim"            # sim | realtime
+    speed: float = 1.0
+    window: int = 256            # sim mode: how many ticks a process may run ahead of the slowest
+
+    @property
+    def n_ticks(self) -> int:
+        return -(-self.duration_ns // self.period_ns)
+
+
+@dataclasses.dataclass(frozen=True)
+class EdgeSpec:
+    port: str                    # consumer input port
+    src: str                     # producer component
+    src_port: str
+    delay: int = 0
+    policy: str = "latest"
+    tolerance_ns: int = 0
+
+    @property
+    def topic(self) -> str:
+        return f"{self.src}/{self.src_port}"
+
+
+@dataclasses.dataclass(frozen=True)
+class ComponentSpec:
+    name: str
+    type: str                    # module:Class
+    cls: type
+    params: Any                  # frozen params instance
+    raw_params: dict
+    inputs: tuple[EdgeSpec, ...]
+    period: int                  # in ticks
+    process: str
+    host: str | None
+    seed: int
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordSpec:
+    topics: tuple[str, ...] = ("*",)
+    exclude: tuple[str, ...] = ()
+    compression: str = "zstd"
+    chunk_size: int = 1 << 20
+
+
+@dataclasses.dataclass(frozen=True)
+class Graph:
+    name: str
+    file: str                    # where it was read from (for messages)
+    base_dir: pathlib.Path       # relative data paths resolve against this folder
+    seed: int
+    clock: ClockSpec
+    record: RecordSpec | None
+    components: dict[str, ComponentSpec]   # in topological order (delayed edges cut)
+    text: str                    # the YAML as run (after --set)
+    data: dict                   # the plain data as run
+    report: str | None = None
+
+    @property
+    def topics(self) -> dict[str, type]:
+        return {f"{c.name}/{p}": o.type for c in self.components.values() for p, o in c.cls.outputs_spec.items()
+                if c.name != RECORDER}
+
+    def processes(self) -> dict[str, list[str]]:
+        groups: dict[str, list[str]] = {}
+        for c in self.components.values():
+            groups.setdefault(c.process, []).append(c.name)
+        return groups
+
+
+# ---------------------------------------------------------------------------------------------
+# YAML with line numbers
+
+
+class _Loader(yaml.SafeLoader):
+    pass
+
+
+def _to_data(node: yaml.Node, path: tuple, lines: dict, file: str) -> Any:
+    lines.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        out: dict = {}
+        for knode, vnode in node.value:
+            key = _scalar(knode, file)
+            if key in out:
+                raise GraphError(file, knode.start_mark.line + 1, _dotted(path + (key,)), "duplicate key")
+            lines[path + (key,)] = knode.start_mark.line + 1
+            out[key] = _to_data(vnode, path + (key,), lines, file)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_to_data(v, path + (i,), lines, file) for i, v in enumerate(node.value)]
+    return _scalar(node, file)
+
+
+_SCALARS = _Loader("")
+
+
+def _scalar(node: yaml.Node, file: str) -> Any:
+    if not isinstance(node, yaml.ScalarNode):
+        raise GraphError(file, node.start_mark.line + 1, "", "a mapping key must be a plain value")
+    return _SCALARS.construct_object(node, deep=True)
+
+
+def _read_yaml(text: str, file: str) -> tuple[Any, dict]:
+    try:
+        node = yaml.compose(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise GraphError(file, line, "", f"invalid YAML: {problem}") from None
+    lines: dict = {}
+    if node is None:
+        return None, lines
+    return _to_data(node, (), lines, file), lines
+
+
+def _dotted(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# --set
+
+
+def parse_set(items: list[str] | None) -> list[tuple[list[str], Any, str]]:
+    """``["controller.kp=2.0"]`` -> ``[(["controller", "kp"], 2.0, "controller.kp=2.0")]``."""
+    out = []
+    for item in items or []:
+        if "=" not in item:
+            raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE")
+        key, _, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if len(parts) < 2 or not all(parts):
+            raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE")
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            raise GraphError("--set", None, item, f"value {raw!r} is not valid YAML") from None
+        out.append((parts, value, item))
+    return out
+
+
+def _apply_sets(data: dict, sets: list[tuple[list[str], Any, str]], ctx: "_Ctx") -> None:
+    comps = data.get("components")
+    for parts, value, item in sets:
+        name = parts[0]
+        if name == "clock":
+            clock = data.setdefault("clock", {})
+            if not isinstance(clock, dict) or len(parts) != 2:
+                raise GraphError("--set", None, item, "expected clock.KEY=VALUE")
+            clock[parts[1]] = value
+            ctx.set_keys[("clock", parts[1])] = item
+            continue
+        if not isinstance(comps, dict) or name not in comps:
+            known = ", ".join(comps) if isinstance(comps, dict) else "none"
+            raise GraphError("--set", None, item, f"no component {name!r} (components: {known})")
+        spec = comps[name]
+        params = spec.setdefault("params", {}) if isinstance(spec, dict) else None
+        if params is None:
+            params = spec["params"] = {}
+        cur = params
+        for p in parts[1:-1]:
+            nxt = cur.get(p)
+            if not isinstance(nxt, dict):
+                nxt = cur[p] = {}
+            cur = nxt
+        cur[parts[-1]] = value
+        ctx.set_keys[("components", name, "params", *parts[1:])] = item
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+class _Ctx:
+    def __init__(self, file: str, lines: dict):
+        self.file = file
+        self.lines = lines
+        self.set_keys: dict[tuple, str] = {}
+
+    def err(self, path: tuple, message: str) -> GraphError:
+        for n in range(len(path), 0, -1):
+            if path[:n] in self.set_keys:
+                return GraphError("--set", None, self.set_keys[path[:n]], message)
+        line = None
+        for n in range(len(path), -1, -1):
+            if path[:n] in self.lines:
+                line = self.lines[path[:n]]
+                break
+        return GraphError(self.file, line, _dotted(path), message)
+
+
+def load_graph(path: str | pathlib.Path, sets: list[str] | None = None) -> Graph:
+    """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides."""
+    p = pathlib.Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise GraphError(str(path), None, "", f"cannot read graph: {exc.strerror or exc}") from None
+    return parse_graph(text, file=str(path), base_dir=p.resolve().parent, sets=sets)
+
+
+def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | str | None = None,
+                sets: list[str] | None = None) -> Graph:
+    data, lines = _read_yaml(text, file)
+    ctx = _Ctx(file, lines)
+    if not isinstance(data, dict):
+        raise ctx.err((), "a graph file is a mapping with name, clock and components")
+    parsed_sets = parse_set(sets)
+    _apply_sets(data, parsed_sets, ctx)
+    base = pathlib.Path(base_dir) if base_dir is not None else pathlib.Path.cwd()
+    for k in data:
+        if k not in _TOP_KEYS:
+            raise ctx.err((k,), f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    name = data.get("name")
+    if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name or ""):
+        raise ctx.err(("name",), f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ctx.err(("seed",), f"expected a non-negative integer, got {seed!r}")
+    clock = _clock(data.get("clock", {}), ctx)
+    record = _record(data.get("record", {"topics": ["*"]}), ctx)
+    comps_raw = data.get("components")
+    if not isinstance(comps_raw, dict) or not comps_raw:
+        raise ctx.err(("components",), "expected a mapping of at least one component")
+    specs: dict[str, ComponentSpec] = {}
+    for cname, craw in comps_raw.items():
+        specs[cname] = _component(cname, craw, clock, seed, base, ctx, record is not None)
+    _check_edges(specs, ctx)
+    if record is not None:
+        rec = _recorder_spec(data.get("record") or {}, record, specs, clock, seed, ctx)
+        specs[RECORDER] = rec
+    order = _topo_order(specs, ctx)
+    report = data.get("report")
+    if report is not None and (not isinstance(report, str) or ":" not in report):
+        raise ctx.err(("report",), f"expected module:function, got {report!r}")
+    text_as_run = yaml.safe_dump(data, sort_keys=False) if parsed_sets else text
+    return Graph(name=name, file=file, base_dir=base, seed=seed, clock=clock, record=record,
+                 components={n: specs[n] for n in order}, text=text_as_run, data=data, report=report)
+
+
+def _duration(v: Any, path: tuple, ctx: _Ctx, *, positive: bool = True) -> int:
+    try:
+        ns = parse_duration(v)
+    except ValueError as exc:
+        raise ctx.err(path, str(exc)) from None
+    if positive and ns <= 0:
+        raise ctx.err(path, f"must be positive, got {v!r}")
+    return ns
+
+
+def _clock(raw: Any, ctx: _Ctx) -> ClockSpec:
+    if not isinstance(raw, dict):
+        raise ctx.err(("clock",), "expected a mapping with period, duration, mode")
+    for k in raw:
+        if k not in _CLOCK_KEYS:
+            raise ctx.err(("clock", k), f"unknown key (known: {', '.join(sorted(_CLOCK_KEYS))})")
+    period = _duration(raw.get("period", "5ms"), ("clock", "period"), ctx)
+    duration = _duration(raw.get("duration", "10s"), ("clock", "duration"), ctx)
+    mode = raw.get("mode", "sim")
+    if mode not in ("sim", "realtime"):
+        raise ctx.err(("clock", "mode"), f"expected sim or realtime, got {mode!r}")
+    speed = raw.get("speed", 1.0)
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or speed <= 0:
+        raise ctx.err(("clock", "speed"), f"expected a positive number, got {speed!r}")
+    window = raw.get("window", 256)
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ctx.err(("clock", "window"), f"expected a positive integer, got {window!r}")
+    return ClockSpec(period, duration, mode, float(speed), window)
+
+
+def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
+    if raw is False or raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise ctx.err(("record",), "expected a mapping (topics, exclude, process) or false")
+    for k in raw:
+        if k not in _RECORD_KEYS:
+            raise ctx.err(("record", k), f"unknown key (known: {', '.join(sorted(_RECORD_KEYS))})")
+    pats = []
+    for key in ("topics", "exclude"):
+        v = raw.get(key, ["*"] if key == "topics" else [])
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise ctx.err(("record", key), "expected a list of topic patterns such as vehicle/*")
+        pats.append(tuple(v))
+    comp = raw.get("compression", "zstd")
+    if comp not in ("zstd", "lz4", "none"):
+        raise ctx.err(("record", "compression"), f"expected zstd, lz4 or none, got {comp!r}")
+    chunk = raw.get("chunk_size", 1 << 20)
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1024:
+        raise ctx.err(("record", "chunk_size"), f"expected an integer >= 1024 (bytes), got {chunk!r}")
+    return RecordSpec(pats[0], pats[1], comp, chunk)
+
+
+def resolve_type(type_name: str, base_dir: pathlib.Path | None = None) -> type:
+    """Import ``module:Class``; raises ValueError with a one-line reason."""
+    if not isinstance(type_name, str) or ":" not in type_name:
+        raise ValueError(f"expected module:Class, got {type_name!r}")
+    mod_name, _, attr = type_name.partition(":")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ModuleNotFoundError as exc:
+        extra = [str(p) for p in (pathlib.Path.cwd(), base_dir.parent if base_dir else None) if p]
+        added = [p for p in extra if p not in sys.path]
+        if not added or exc.name != mod_name.split(".")[0]:
+            raise ValueError(f"cannot import module {mod_name!r}: {exc}") from None
+        sys.path.extend(added)
+        try:
+            mod = importlib.import_module(mod_name)
+        except Exception as exc2:
+            raise ValueError(f"cannot import module {mod_name!r}: {exc2}") from None
+    except Exception as exc:
+        raise ValueError(f"cannot import module {mod_name!r}: {type(exc).__name__}: {exc}") from None
+    obj = mod
+    for part in attr.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise ValueError(f"module {mod_name!r} has no {attr!r}")
+    if not (isinstance(obj, type) and issubclass(obj, Component)):
+        raise ValueError(f"{type_name} is not a dataflow Component class")
+    return obj
+
+
+def derive_seed(seed: int, name: str) -> int:
+    """A per-component seed from the run's seed and the component's name (stable across runs)."""
+    import hashlib
+    h = hashlib.sha256(f"{seed}:{name}".encode()).digest()
+    return int.from_bytes(h[:8], "little") >> 1
+
+
+def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.Path, ctx: _Ctx,
+               recording: bool) -> ComponentSpec:
+    path = ("components", name)
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ctx.err(path, "component names are lower-case identifiers (a-z, 0-9, _)")
+    if name == RECORDER and recording:
+        raise ctx.err(path, "the name 'recorder' is reserved for the recorder the record: section adds")
+    if not isinstance(raw, dict):
+        raise ctx.err(path, "expected a mapping with type, params, inputs")
+    for k in raw:
+        if k not in _COMP_KEYS:
+            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_COMP_KEYS))})")
+    if "type" not in raw:
+        raise ctx.err(path, "missing key 'type' (module:Class)")
+    try:
+        cls = resolve_type(raw["type"], base)
+    except ValueError as exc:
+        raise ctx.err(path + ("type",), str(exc)) from None
+    raw_params = raw.get("params") or {}
+    try:
+        params = build_params(cls.Params, raw_params, base_dir=base)
+    except ParamError as exc:
+        keypath = tuple(exc.key.replace("[", ".").replace("]", "").split(".")) if exc.key else ()
+        keypath = tuple(int(k) if k.isdigit() else k for k in keypath if k != "")
+        raise ctx.err(path + ("params",) + keypath, exc.message) from None
+    period = 1
+    if "period" in raw:
+        pns = _duration(raw["period"], path + ("period",), ctx)
+        if pns % clock.period_ns:
+            raise ctx.err(path + ("period",), f"{raw['period']} is not a multiple of the clock period "
+                          f"({clock.period_ns / 1e6:g} ms)")
+        period = pns // clock.period_ns
+    process = raw.get("process", name)
+    if not isinstance(process, str) or not re.match(r"^[A-Za-z0-9_.-]+$", process):
+        raise ctx.err(path + ("process",), f"expected a process name, got {process!r}")
+    host = raw.get("host")
+    if host is not None and not isinstance(host, str):
+        raise ctx.err(path + ("host",), f"expected a host name, got {host!r}")
+    inputs_raw = raw.get("inputs") or {}
+    if not isinstance(inputs_raw, dict):
+        raise ctx.err(path + ("inputs",), "expected a mapping port: producer/port")
+    edges = []
+    declared = cls.inputs_spec
+    for port, e in inputs_raw.items():
+        ipath = path + ("inputs", port)
+        if port not in declared:
+            raise ctx.err(ipath, f"{cls.__name__} has no input {port!r} (inputs: {', '.join(declared) or 'none'})")
+        edges.append(_edge(port, e, declared[port], ipath, ctx))
+    for port in declared:
+        if port not in inputs_raw:
+            raise ctx.err(path + ("inputs",), f"input {port!r} is not connected")
+    return ComponentSpec(name, raw["type"], cls, params, raw_params, tuple(edges), period, process, host,
+                         derive_seed(seed, name))
+
+
+def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
+    if isinstance(e, str):
+        e = {"from": e}
+    if not isinstance(e, dict):
+        raise ctx.err(ipath, "expected producer/port or a mapping with from, delay, policy")
+    for k in e:
+        if k not in _INPUT_KEYS:
+            raise ctx.err(ipath + (k,), f"unknown key (known: {', '.join(sorted(_INPUT_KEYS))})")
+    src = e.get("from")
+    if not isinstance(src, str) or src.count("/") != 1:
+        raise ctx.err(ipath + ("from",), f"expected component/port, got {src!r}")
+    delay = e.get("delay", 0)
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise ctx.err(ipath + ("delay",), f"expected a number of ticks >= 0, got {delay!r}")
+    policy = e.get("policy", spec.policy)
+    if policy not in POLICIES:
+        raise ctx.err(ipath + ("policy",), f"unknown policy {policy!r} (known: {', '.join(POLICIES)})")
+    tol = spec.tolerance
+    if "tolerance" in e:
+        tol = _duration(e["tolerance"], ipath + ("tolerance",), ctx, positive=False)
+    a, b = src.split("/")
+    return EdgeSpec(port, a, b, delay, policy, tol)
+
+
+def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
+    for c in specs.values():
+        for e in c.inputs:
+            ipath = ("components", c.name, "inputs", e.port)
+            src = specs.get(e.src)
+            if src is None:
+                raise ctx.err(ipath + ("from",) if (ipath + ("from",)) in ctx.lines else ipath,
+                              f"no component {e.src!r} (components: {', '.join(specs)})")
+            out = src.cls.outputs_spec.get(e.src_port)
+            if out is None:
+                raise ctx.err(ipath + ("from",) if (ipath + ("from",)) in ctx.lines else ipath,
+                              f"{e.src} ({src.cls.__name__}) has no output {e.src_port!r} "
+                              f"(outputs: {', '.join(src.cls.outputs_spec) or 'none'})")
+            want = c.cls.inputs_spec[e.port].type
+            if want is not None and out.type is not want:
+                raise ctx.err(ipath, f"type mismatch: {e.topic} carries {out.type.schema_name}, "
+                              f"{c.name}.{e.port} expects {want.schema_name}")
+
+
+def _recorder_spec(raw: dict, rec: RecordSpec, specs: dict[str, ComponentSpec], clock: ClockSpec,
+                   seed: int, ctx: _Ctx) -> ComponentSpec:
+    from .record import Recorder
+    topics = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.cls.outputs_spec)
+    for pat in rec.topics:
+        if not any(fnmatch.fnmatchcase(t, pat) for t in topics):
+            raise ctx.err(("record", "topics"), f"pattern {pat!r} matches no topic (topics: {', '.join(topics)})")
+    chosen = [t for t in topics if any(fnmatch.fnmatchcase(t, p) for p in rec.topics)
+              and not any(fnmatch.fnmatchcase(t, p) for p in rec.exclude)]
+    edges = tuple(EdgeSpec(t, *t.split("/"), delay=0, policy="fifo") for t in chosen)
+    params = Recorder.Params(compression=rec.compression, chunk_size=rec.chunk_size)
+    process = raw.get("process", RECORDER)
+    if not isinstance(process, str) or not re.match(r"^[A-Za-z0-9_.-]+$", process):
+        raise ctx.err(("record", "process"), f"expected a process name, got {process!r}")
+    host = raw.get("host")
+    return ComponentSpec(RECORDER, "dataflow.record:Recorder", Recorder, params, {}, edges, 1, process,
+                         host, derive_seed(seed, RECORDER))
+
+
+def _topo_order(specs: dict[str, ComponentSpec], ctx: _Ctx) -> list[str]:
+    """Kahn's order over undelayed edges (ties by name); a leftover cycle is an algebraic loop."""
+    deps = {n: {e.src for e in c.inputs if e.delay == 0} for n, c in specs.items()}
+    order: list[str] = []
+    left = dict(deps)
+    while left:
+        free = sorted(n for n, d in left.items() if not (d & left.keys()))
+        if not free:
+            cycle = _find_cycle({n: d & left.keys() for n, d in left.items()})
+            first = cycle[0]
+            nxt = cycle[1] if len(cycle) > 1 else first
+            port = next(e.port for e in specs[nxt].inputs if e.src == first and e.delay == 0)
+            raise ctx.err(("components", nxt, "inputs", port),
+                          f"algebraic loop {' -> '.join(cycle + [first])}: "
+                          "put delay: 1 on one edge of the cycle")
+        # producers first; the recorder last among equals so it sees every topic of the tick
+        order.extend(free)
+        for n in free:
+            del left[n]
+    return order
+
+
+def _find_cycle(deps: dict[str, set[str]]) -> list[str]:
+    # walk producer links from any node until one repeats
+    start = sorted(deps)[0]
+    seen: list[str] = []
+    n = start
+    while n not in seen:
+        seen.append(n)
+        n = sorted(deps[n])[0]
+    cyc = seen[seen.index(n):]
+    cyc.reverse()   # producer -> consumer order
+    return cyc

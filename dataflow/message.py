@@ -1,0 +1,218 @@
+"""Message types: fixed-layout records with a schema.
+
+A message type is a class whose annotated fields are ``float`` (IEEE-754 binary64), ``int``
+(signed 64-bit) or ``bool``::
+
+    class Command(Message):
+        torque: float = 0.0      # [N.m]
+        steer: float = 0.0       # [rad]
+
+An instance *is* its encoded bytes: the constructor packs the fields once into the wire layout,
+attributes decode lazily.  So a sample handed to a component in the same process and one that
+crossed the network are the same bytes, which is what makes a multi-process run bit-identical to
+a single-process one.
+
+The wire layout is XCDR1 little-endian (the 4-byte encapsulation header ``00 01 00 00`` followed
+by the fields, each aligned to its size), and the schema is the matching ``ros2msg`` text.  That
+is what ROS 2 and Foxglove read from an MCAP file, so a recorded log opens in Foxglove as is.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any, ClassVar
+
+__all__ = ["Message", "message_type_by_name", "message_type_from_schema"]
+
+_CDR_HEADER = b"\x00\x01\x00\x00"
+
+# python annotation -> (struct code, alignment, ros2msg type name)
+_FIELD_TYPES: dict[Any, tuple[str, int, str]] = {
+    float: ("d", 8, "float64"),
+    int: ("q", 8, "int64"),
+    bool: ("?", 1, "bool"),
+    "float": ("d", 8, "float64"),
+    "int": ("q", 8, "int64"),
+    "bool": ("?", 1, "bool"),
+}
+
+_REGISTRY: dict[str, type["Message"]] = {}
+
+
+def message_type_by_name(name: str) -> type["Message"] | None:
+    """The message class registered under a schema name (``pkg/msg/Name``), if imported."""
+    return _REGISTRY.get(name)
+
+
+class Message:
+    """Base class of fixed-layout messages (see the module docstring)."""
+
+    __slots__ = ("_raw", "_vals")
+
+    fields: ClassVar[tuple[str, ...]] = ()
+    field_types: ClassVar[tuple[str, ...]] = ()  # ros2msg type names, one per field
+    defaults: ClassVar[dict[str, Any]] = {}
+    schema_name: ClassVar[str] = ""
+    schema_text: ClassVar[str] = ""
+    size: ClassVar[int] = 4
+    _struct: ClassVar[struct.Struct]
+    _index: ClassVar[dict[str, int]]
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        ann = cls.__dict__.get("__annotations__", {})
+        names: list[str] = []
+        types: list[str] = []
+        fmt = "<"
+        offset = 0  # CDR alignment is relative to the byte after the encapsulation header
+        defaults: dict[str, Any] = {}
+        for base in reversed(cls.__mro__[1:]):
+            if issubclass(base, Message) and base is not Message:
+                raise TypeError(f"{cls.__name__}: message types cannot inherit from another message type")
+        for name, annotation in ann.items():
+            if name.startswith("_") or annotation in ("ClassVar",) or str(annotation).startswith("ClassVar"):
+                continue
+            spec = _FIELD_TYPES.get(annotation)
+            if spec is None:
+                raise TypeError(
+                    f"{cls.__name__}.{name}: field type {annotation!r} is not supported "
+                    "(use float, int or bool)")
+            code, align, rosname = spec
+            pad = (-offset) % align
+            if pad:
+                fmt += f"{pad}x"
+                offset += pad
+            fmt += code
+            offset += struct.calcsize(code)
+            names.append(name)
+            types.append(rosname)
+            if name in cls.__dict__:
+                default = cls.__dict__[name]
+                defaults[name] = default
+                delattr(cls, name)
+        cls.fields = tuple(names)
+        cls.field_types = tuple(types)
+        cls.defaults = defaults
+        cls._struct = struct.Struct(fmt)
+        cls.size = 4 + cls._struct.size
+        cls._index = {n: i for i, n in enumerate(names)}
+        pkg = cls.__module__.split(".")[0] or "dataflow"
+        cls.schema_name = cls.__dict__.get("_schema_name") or f"{pkg}/msg/{cls.__name__}"
+        cls.schema_text = "".join(f"{t} {n}\n" for t, n in zip(types, names))
+        for i, n in enumerate(names):
+            setattr(cls, n, property(_getter(i), doc=f"{n} ({types[i]})"))
+        other = _REGISTRY.get(cls.schema_name)
+        if other is not None and other.schema_text != cls.schema_text:
+            raise TypeError(f"message type {cls.schema_name} is defined twice with different fields")
+        _REGISTRY[cls.schema_name] = cls
+
+    def __init__(self, **values: Any) -> None:
+        cls = type(self)
+        try:
+            vals = [values.pop(n) if n in values else cls.defaults[n] for n in cls.fields]
+        except KeyError as exc:
+            raise TypeError(f"{cls.__name__}: missing field {exc.args[0]!r}") from None
+        if values:
+            raise TypeError(f"{cls.__name__}: unknown field(s) {', '.join(sorted(values))}")
+        try:
+            self._raw = _CDR_HEADER + cls._struct.pack(*vals)
+        except struct.error as exc:
+            bad = _first_bad_field(cls, vals)
+            raise TypeError(f"{cls.__name__}.{bad}: {exc}") from None
+        self._vals = None
+
+    # -- codec ------------------------------------------------------------------------------
+    def to_bytes(self) -> bytes:
+        """The encoded message (XCDR1 little-endian)."""
+        return self._raw
+
+    @classmethod
+    def from_bytes(cls, data: bytes | bytearray | memoryview) -> "Message":
+        """Decode bytes produced by :meth:`to_bytes`; raises ValueError on a wrong size or header."""
+        if len(data) != cls.size or bytes(data[:4]) != _CDR_HEADER:
+            raise ValueError(
+                f"{cls.schema_name}: expected {cls.size} bytes with a CDR header, got {len(data)}")
+        self = cls.__new__(cls)
+        self._raw = bytes(data)
+        self._vals = None
+        return self
+
+    def values(self) -> tuple:
+        v = self._vals
+        if v is None:
+            v = self._vals = type(self)._struct.unpack_from(self._raw, 4)
+        return v
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(zip(type(self).fields, self.values()))
+
+    def replace(self, **changes: Any) -> "Message":
+        d = self.to_dict()
+        d.update(changes)
+        return type(self)(**d)
+
+    @classmethod
+    def json_schema(cls) -> dict[str, Any]:
+        props = {n: {"type": {"float64": "number", "int64": "integer", "bool": "boolean"}[t]}
+                 for n, t in zip(cls.fields, cls.field_types)}
+        return {"title": cls.schema_name, "type": "object", "properties": props}
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other._raw == self._raw  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self._raw))
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items())
+        return f"{type(self).__name__}({body})"
+
+    def __reduce__(self):
+        return (type(self).from_bytes, (self._raw,))
+
+
+_ROS_TO_PY = {"float64": "float", "int64": "int", "bool": "bool"}
+
+
+def message_type_from_schema(name: str, text: str) -> type[Message]:
+    """The message class for a ``ros2msg`` schema from a log: the registered one when its fields
+    match, else a class built from the schema text (so a log decodes without its components)."""
+    known = _REGISTRY.get(name)
+    if known is not None and known.schema_text == text:
+        return known
+    ann: dict[str, str] = {}
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) != 2 or parts[0] not in _ROS_TO_PY:
+            raise ValueError(f"schema {name}: unsupported line {line!r}")
+        ann[parts[1]] = _ROS_TO_PY[parts[0]]
+    ns = {"__annotations__": ann, "_schema_name": name, "__module__": name.split("/")[0]}
+    if known is not None:  # same name, other fields: do not overwrite the registered class
+        saved = _REGISTRY.pop(name)
+        try:
+            return type(name.rsplit("/", 1)[-1], (Message,), ns)
+        finally:
+            _REGISTRY[name] = saved
+    return type(name.rsplit("/", 1)[-1], (Message,), ns)
+
+
+def _getter(i: int):
+    def get(self: Message) -> Any:
+        v = self._vals
+        if v is None:
+            v = self._vals = type(self)._struct.unpack_from(self._raw, 4)
+        return v[i]
+    return get
+
+
+def _first_bad_field(cls: type[Message], vals: list[Any]) -> str:
+    for name, t, v in zip(cls.fields, cls.field_types, vals):
+        code = {"float64": "<d", "int64": "<q", "bool": "<?"}[t]
+        try:
+            struct.pack(code, v)
+        except struct.error:
+            return f"{name}={v!r}"
+    return "?"

@@ -1,0 +1,152 @@
+"""Typed, frozen params built from YAML.
+
+A component declares ``Params`` as a frozen dataclass.  :func:`build_params` turns the mapping
+read from YAML into an instance, checking every key and every type; an error names the dotted
+key (``longitudinal.kp``) so the graph loader can point at the line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import types
+import typing
+from typing import Any, Literal, Union, get_args, get_origin
+
+__all__ = ["ParamError", "build_params", "NoParams", "params_to_dict"]
+
+
+class ParamError(ValueError):
+    """A bad param; ``key`` is the dotted path inside ``params``."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+        self.message = message
+
+
+@dataclasses.dataclass(frozen=True)
+class NoParams:
+    """A component without params."""
+
+
+def build_params(cls: type, values: dict[str, Any] | None, *, base_dir: pathlib.Path | None = None,
+                 prefix: str = "") -> Any:
+    """An instance of the dataclass ``cls`` from ``values`` (unknown keys and wrong types raise)."""
+    values = {} if values is None else values
+    if not isinstance(values, dict):
+        raise ParamError(prefix.rstrip("."), f"expected a mapping, got {_kind(values)}")
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = [k for k in values if k not in fields]
+    if unknown:
+        known = ", ".join(fields) or "none"
+        raise ParamError(prefix + str(unknown[0]), f"unknown param (known: {known})")
+    kwargs = {}
+    for name, f in fields.items():
+        key = prefix + name
+        if name in values:
+            kwargs[name] = _convert(hints[name], values[name], key, base_dir)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ParamError(key, "missing required param")
+        elif base_dir is not None and _is_path(hints[name]) and f.default not in (None, dataclasses.MISSING):
+            kwargs[name] = _resolve(pathlib.Path(f.default), base_dir)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:  # __post_init__ checks of the component
+        raise ParamError(prefix.rstrip(".") or "params", str(exc)) from None
+
+
+def params_to_dict(p: Any) -> Any:
+    """Plain-data form of a params instance (for metadata)."""
+    if dataclasses.is_dataclass(p):
+        return {f.name: params_to_dict(getattr(p, f.name)) for f in dataclasses.fields(p)}
+    if isinstance(p, tuple):
+        return [params_to_dict(v) for v in p]
+    if isinstance(p, pathlib.Path):
+        return str(p)
+    return p
+
+
+def _is_path(tp: Any) -> bool:
+    if tp is pathlib.Path:
+        return True
+    return get_origin(tp) in (Union, types.UnionType) and pathlib.Path in get_args(tp)
+
+
+def _resolve(p: pathlib.Path, base_dir: pathlib.Path | None) -> pathlib.Path:
+    p = p.expanduser()
+    if not p.is_absolute() and base_dir is not None:
+        p = (base_dir / p).resolve()
+    return p
+
+
+def _kind(v: Any) -> str:
+    if v is None:
+        return "null"
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "a list", dict: "a mapping"}.get(type(v), type(v).__name__)
+
+
+def _convert(tp: Any, v: Any, key: str, base_dir: pathlib.Path | None) -> Any:
+    origin = get_origin(tp)
+    if tp is Any:
+        return v
+    if origin in (Union, types.UnionType):
+        args = get_args(tp)
+        if v is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(a, v, key, base_dir)
+            except ParamError as exc:
+                errors.append(exc.message)
+        raise ParamError(key, errors[0] if len(errors) == 1 else f"{_kind(v)} does not fit {tp}")
+    if origin is Literal:
+        choices = get_args(tp)
+        if v not in choices:
+            raise ParamError(key, f"{v!r} is not one of {', '.join(map(repr, choices))}")
+        return v
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ParamError(key, f"expected a boolean, got {_kind(v)} {v!r}")
+        return v
+    if tp is int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ParamError(key, f"expected an integer, got {_kind(v)} {v!r}")
+        return v
+    if tp is float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ParamError(key, f"expected a number, got {_kind(v)} {v!r}")
+        return float(v)
+    if tp is str:
+        if not isinstance(v, str):
+            raise ParamError(key, f"expected a string, got {_kind(v)} {v!r}")
+        return v
+    if tp is pathlib.Path:
+        if not isinstance(v, str):
+            raise ParamError(key, f"expected a path string, got {_kind(v)} {v!r}")
+        return _resolve(pathlib.Path(v), base_dir)
+    if origin in (tuple, list) or tp in (tuple, list):
+        args = get_args(tp)
+        if not isinstance(v, list):
+            raise ParamError(key, f"expected a list, got {_kind(v)} {v!r}")
+        if origin is tuple and args and not (len(args) == 2 and args[1] is Ellipsis):
+            if len(v) != len(args):
+                raise ParamError(key, f"expected a list of {len(args)} items, got {len(v)}")
+            return tuple(_convert(a, x, f"{key}[{i}]", base_dir) for i, (a, x) in enumerate(zip(args, v)))
+        item = args[0] if args else Any
+        return tuple(_convert(item, x, f"{key}[{i}]", base_dir) for i, x in enumerate(v))
+    if origin is dict or tp is dict:
+        if not isinstance(v, dict):
+            raise ParamError(key, f"expected a mapping, got {_kind(v)} {v!r}")
+        kt, vt = (get_args(tp) or (Any, Any))
+        return {_convert(kt, k, key, base_dir): _convert(vt, x, f"{key}.{k}", base_dir) for k, x in v.items()}
+    if dataclasses.is_dataclass(tp):
+        return build_params(tp, v, base_dir=base_dir, prefix=key + ".")
+    raise ParamError(key, f"unsupported param type {tp!r}")

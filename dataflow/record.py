@@ -1,0 +1,126 @@
+"""The recorder: a component that writes every sample it is wired to into an MCAP file.
+
+One channel per topic (``component/port``), ``log_time`` = the sample's time ``t`` [ns], the
+sample's ``seq`` as the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
+message encoding (the wire bytes as they are, which Foxglove and ROS 2 tools read).  The file is
+chunked (zstd by default) and indexed, so a time window reads without scanning.  Metadata
+``dataflow.run`` holds the graph as run, the run id, the seeds and the package versions;
+``dataflow.summary`` (written on every way out, normal or not) says how the run ended.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+from typing import Any
+
+from .component import Component
+from .message import Message
+
+__all__ = ["Recorder", "Overrun"]
+
+
+class Overrun(Message):
+    """A realtime tick that finished after its deadline."""
+
+    tick: int = 0
+    late_ns: int = 0     # [ns] how late the tick finished
+
+
+OVERRUN_TOPIC = "clock/overrun"
+
+
+class Recorder(Component):
+    """Writes its (fifo) inputs to MCAP; the graph loader wires one input per recorded topic."""
+
+    @dataclasses.dataclass(frozen=True)
+    class Params:
+        path: pathlib.Path | None = None
+        compression: str = "zstd"
+        chunk_size: int = 1 << 20
+
+    def __init__(self, *a: Any, **kw: Any):
+        super().__init__(*a, **kw)
+        self.info: dict[str, Any] = {}
+        self.writer = None
+        self._file = None
+        self.written = 0
+        self._channels: dict[str, int] = {}
+        self._summary_written = False
+
+    def run_info(self, info: dict[str, Any]) -> None:
+        self.info = info
+
+    def setup(self) -> None:
+        from mcap.writer import CompressionType, Writer
+        path = self.params.path
+        if path is None:
+            raise ValueError("recorder: no output path")
+        path = pathlib.Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(path, "wb")
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+        w = Writer(self._file, chunk_size=self.params.chunk_size, compression=comp[self.params.compression])
+        w.start(profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip())
+        self.writer = w
+        schemas: dict[str, int] = {}
+        topics: dict[str, type[Message]] = dict(self.info.get("topics", {}))
+        if self.info.get("mode") == "realtime":
+            topics[OVERRUN_TOPIC] = Overrun
+        for topic in sorted(topics):
+            t = topics[topic]
+            sid = schemas.get(t.schema_name)
+            if sid is None:
+                sid = schemas[t.schema_name] = w.register_schema(
+                    name=t.schema_name, encoding="ros2msg", data=t.schema_text.encode())
+            self._channels[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        meta = {k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True))
+                for k, v in self.info.get("metadata", {}).items()}
+        w.add_metadata("dataflow.run", meta)
+
+    def step(self, now: int, inputs: Any) -> None:
+        add = self.writer.add_message
+        ch = self._channels
+        n = 0
+        for topic, samples in inputs.__dict__.items():
+            if topic == "new" or not samples:
+                continue
+            cid = ch[topic]
+            for s in samples:
+                add(cid, s.t, s.value._raw, s.t, s.seq)
+            n += len(samples)
+        self.written += n
+        return None
+
+    def run_event(self, kind: str, data: dict[str, Any]) -> None:
+        if self.writer is None:
+            return
+        if kind == "overrun":
+            cid = self._channels.get(OVERRUN_TOPIC)
+            if cid is not None:
+                m = Overrun(tick=int(data["tick"]), late_ns=int(data["late_ns"]))
+                t = int(data["t"])
+                self.writer.add_message(cid, t, m._raw, t, int(data.get("seq", 0)))
+        elif kind == "summary":
+            self._write_summary(data)
+
+    def _write_summary(self, data: dict[str, Any]) -> None:
+        if self._summary_written or self.writer is None:
+            return
+        self._summary_written = True
+        d = dict(data)
+        d.setdefault("messages", self.written)
+        self.writer.add_metadata("dataflow.summary", {k: (v if isinstance(v, str) else json.dumps(v))
+                                                      for k, v in d.items()})
+
+    def teardown(self) -> None:
+        if self.writer is not None:
+            try:
+                self._write_summary({"status": "aborted"})
+                self.writer.finish()
+            finally:
+                self.writer = None
+                if self._file is not None:
+                    self._file.close()
+                    self._file = None

@@ -1,0 +1,264 @@
+"""The supervisor: starts one worker process per placement group, keeps the clock, watches.
+
+It waits until every worker is ready (each saw every component's liveliness token) before tick 0,
+grants the horizon (a window ahead of the slowest process in ``sim`` mode, tick by tick at the
+wall-clock pace in ``realtime`` mode), and stops the run when every process has completed the
+last tick, when a worker reports an error, when a component's liveliness token disappears or a
+worker exits, or on SIGINT/SIGTERM.  Every way out tells the workers to stop, so the recorder
+finishes its file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+from typing import Any
+
+from .clock import Clock, monotonic_ns
+from .graph import RECORDER, Graph
+from .runtime import Progress, RunResult, _Signals, new_run_id, recorder_info
+from .transport import ctl_key, free_port, live_key, open_session, publisher, ready_key
+
+_Q = struct.Struct("<q")
+
+__all__ = ["run_multi"]
+
+
+class _State:
+    def __init__(self, procs: list[str]):
+        self.cv = threading.Condition()
+        self.progress = {p: -1 for p in procs}
+        self.ready: set[str] = set()
+        self.error: str | None = None
+        self.error_component: str | None = None
+        self.lost: list[tuple[str, str]] = []
+
+
+def _describe_exit(code: int | None) -> str:
+    if code is None:
+        return "is not responding"
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with status {code}"
+
+
+def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
+              progress: bool | None = None, argv: list[str] | None = None, start_timeout: float = 60.0,
+              python: str | None = None) -> RunResult:
+    """Run the graph with one OS process per placement group (``process:``)."""
+    run_id = run_id or new_run_id()
+    clk = graph.clock
+    if graph.record is None:
+        record_path = None
+    groups = graph.processes()
+    procs = list(groups)
+    st = _State(procs)
+    host = "127.0.0.1"
+    sup_port = free_port(host)
+    ports = {p: free_port(host) for p in procs}
+    sup_ep = f"tcp/{host}:{sup_port}"
+    session = open_session(listen=[sup_ep])
+    clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
+    workers: dict[str, subprocess.Popen] = {}
+    logs: dict[str, Any] = {}
+    status, error = "completed", None
+    prog = Progress(clk.n_ticks, clk.period_ns, progress)
+    t0 = monotonic_ns()
+    liv = session.liveliness()
+    sup_token = liv.declare_token(f"dataflow/{run_id}/_sup")
+    stop_pub = publisher(session, ctl_key(run_id, "stop"))
+    horizon_pub = publisher(session, ctl_key(run_id, "horizon"))
+    event_pub = publisher(session, ctl_key(run_id, "event"))
+    comp_proc = {c.name: c.process for c in graph.components.values()}
+
+    def on_progress(zs) -> None:
+        proc = str(zs.key_expr).rsplit("/", 1)[-1]
+        (p,) = _Q.unpack(zs.payload.to_bytes())
+        with st.cv:
+            if p > st.progress.get(proc, -1):
+                st.progress[proc] = p
+            st.cv.notify_all()
+
+    def on_error(zs) -> None:
+        msg = json.loads(zs.payload.to_bytes())
+        with st.cv:
+            if st.error is None:
+                st.error = msg.get("message") or "worker failed"
+                st.error_component = msg.get("component")
+            st.cv.notify_all()
+
+    def on_live(zs) -> None:
+        import zenoh
+        parts = str(zs.key_expr).split("/")
+        with st.cv:
+            if zs.kind == zenoh.SampleKind.DELETE:
+                st.lost.append((parts[-2], parts[-1]))
+            st.cv.notify_all()
+
+    def on_ready(zs) -> None:
+        import zenoh
+        proc = str(zs.key_expr).rsplit("/", 1)[-1]
+        with st.cv:
+            if zs.kind == zenoh.SampleKind.PUT:
+                st.ready.add(proc)
+            st.cv.notify_all()
+
+    subs = [session.declare_subscriber(ctl_key(run_id, "progress/*"), on_progress),
+            session.declare_subscriber(ctl_key(run_id, "error"), on_error),
+            liv.declare_subscriber(live_key(run_id, "*", "*"), on_live),
+            liv.declare_subscriber(ready_key(run_id, "*"), on_ready, history=True)]
+    info = recorder_info(graph, run_id, clk.mode, argv)
+    info.pop("topics")
+    result = None
+    with _Signals() as sig:
+        try:
+            for i, proc in enumerate(procs):
+                others = [f"tcp/{host}:{ports[q]}" for q in procs[:i]]
+                spec = {"run_id": run_id, "process": proc, "components": groups[proc],
+                        "graph_text": graph.text, "graph_file": graph.file, "base_dir": str(graph.base_dir),
+                        "listen": [f"tcp/{host}:{ports[proc]}"], "connect": [sup_ep] + others,
+                        "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
+                        "recorder_info": info if RECORDER in groups[proc] else None,
+                        "start_timeout": start_timeout}
+                logs[proc] = tempfile.TemporaryFile(mode="w+b")
+                cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
+                       "--process", proc, "--components", ",".join(groups[proc])]
+                env = dict(os.environ)
+                env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
+                w = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=logs[proc],
+                                     env=env, start_new_session=True)
+                w.stdin.write(json.dumps(spec).encode())
+                w.stdin.close()
+                workers[proc] = w
+            # ---- wait until every process is ready ------------------------------------------
+            deadline = monotonic_ns() + int(start_timeout * 1e9)
+            with st.cv:
+                while len(st.ready) < len(procs):
+                    dead = _dead(workers)
+                    if st.error or dead or sig.received is not None:
+                        break
+                    if monotonic_ns() > deadline:
+                        missing = sorted(set(procs) - st.ready)
+                        comps = [c for p in missing for c in groups[p]]
+                        raise _Abort(f"start timeout ({start_timeout:g} s): component(s) "
+                                     f"{', '.join(comps)} did not announce themselves")
+                    st.cv.wait(0.05)
+            # ---- run ------------------------------------------------------------------------
+            clock.start()
+            t0 = monotonic_ns()
+            published = -1
+            last_seen = -1
+            n = clk.n_ticks
+            quarter = max(1, clk.window // 4)
+            while True:
+                with st.cv:
+                    if sig.received is not None:
+                        status = "interrupted"
+                        error = f"interrupted by {signal.Signals(sig.received).name}"
+                        break
+                    if st.error is not None:
+                        raise _Abort(st.error)
+                    if st.lost:
+                        proc, comp = st.lost[0]
+                        w = workers.get(proc)
+                        code = w.poll() if w else None
+                        raise _Abort(f"component {comp!r} (process {proc!r}, pid {w.pid if w else '?'}) "
+                                     f"{_describe_exit(code) if code is not None else 'disappeared'}",
+                                     comp)
+                    dead = _dead(workers)
+                    if dead:
+                        proc, code = dead[0]
+                        raise _Abort(f"component(s) {', '.join(groups[proc])} (process {proc!r}, pid "
+                                     f"{workers[proc].pid}) {_describe_exit(code)}{_tail(logs[proc])}",
+                                     groups[proc][0])
+                    low = min(st.progress.values())
+                    if low >= n - 1:
+                        break
+                    if low != last_seen:
+                        last_seen = low
+                        prog.update(low + 1, clock.overruns.count)
+                        for k, late in clock.completed(low):
+                            event_pub.put(json.dumps({"kind": "overrun", "data": {
+                                "tick": k, "late_ns": late, "t": k * clk.period_ns,
+                                "seq": clock.overruns.count - 1}}).encode())
+                    h = clock.horizon(low)
+                    if h > published and (h - published >= quarter or clock.realtime or h >= n - 1
+                                          or published < 0):
+                        published = h
+                        horizon_pub.put(_Q.pack(h))
+                    if clock.realtime:
+                        nxt = clock.next_release_ns()
+                        wait = 0.1 if nxt is None else max(0.0, min(0.1, (nxt - monotonic_ns()) / 1e9))
+                    else:
+                        wait = 0.1
+                    st.cv.wait(wait)
+        except _Abort as exc:
+            status, error = "failed", str(exc)
+            st.error_component = st.error_component or exc.component
+        finally:
+            wall = (monotonic_ns() - t0) / 1e9
+            prog.close()
+            ticks = min(st.progress.values()) + 1 if st.progress else 0
+            result = RunResult(run_id, status, ticks, ticks * clk.period_ns / 1e9, wall, record_path,
+                               overruns=clock.overruns.count, worst_overrun_ms=clock.overruns.worst_ns / 1e6,
+                               error=error, processes=len(procs))
+            try:
+                stop_pub.put(json.dumps({"status": status, "summary": result.summary()}).encode())
+            except Exception:
+                pass
+            _reap(workers, timeout=10.0)
+            for w in workers.values():
+                if w.returncode not in (0, None) and result.status == "completed":
+                    result.status = "failed"
+                    result.error = f"a worker exited with status {w.returncode}"
+            for s in subs:
+                try:
+                    s.undeclare()
+                except Exception:
+                    pass
+            sup_token.undeclare()
+            session.close()
+            for f in logs.values():
+                f.close()
+    return result
+
+
+class _Abort(Exception):
+    def __init__(self, message: str, component: str | None = None):
+        super().__init__(message)
+        self.component = component
+
+
+def _dead(workers: dict[str, subprocess.Popen]) -> list[tuple[str, int]]:
+    return [(p, w.returncode) for p, w in workers.items() if w.poll() is not None]
+
+
+def _tail(f: Any) -> str:
+    try:
+        f.flush()
+        f.seek(0)
+        lines = [ln for ln in f.read().decode(errors="replace").splitlines() if ln.strip()]
+    except Exception:
+        return ""
+    return f": {lines[-1].strip()}" if lines else ""
+
+
+def _reap(workers: dict[str, subprocess.Popen], timeout: float) -> None:
+    deadline = monotonic_ns() + int(timeout * 1e9)
+    for w in workers.values():
+        left = max(0.0, (deadline - monotonic_ns()) / 1e9)
+        try:
+            w.wait(left)
+        except subprocess.TimeoutExpired:
+            w.kill()
+            w.wait(5)

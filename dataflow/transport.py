@@ -1,0 +1,97 @@
+"""Zenoh session, key naming and the wire codec.
+
+Keys: ``dataflow/<run-id>/<component>/<port>`` for data, ``dataflow/<run-id>/_ctl/...`` for the
+run's control traffic, ``dataflow/<run-id>/_live/<process>/<component>`` and
+``dataflow/<run-id>/_ready/<process>`` for liveliness.  The run id keeps runs apart.
+
+A data payload is a 25-byte header (tick, t, seq, flag) followed by the message's bytes; a flag of
+0 is the "nothing this tick" marker, which carries no message.  Publishers are reliable with
+congestion control BLOCK (lossless) and ``express`` (no batching delay).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import struct
+from typing import Any
+
+__all__ = ["data_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
+           "HEADER", "encode", "decode_header", "DecodeError"]
+
+HEADER = struct.Struct("<qqqB")
+_MARK = 0
+_DATA = 1
+
+
+class DecodeError(ValueError):
+    pass
+
+
+def data_key(run_id: str, topic: str) -> str:
+    return f"dataflow/{run_id}/{topic}"
+
+
+def ctl_key(run_id: str, what: str) -> str:
+    return f"dataflow/{run_id}/_ctl/{what}"
+
+
+def live_key(run_id: str, process: str = "*", component: str = "*") -> str:
+    return f"dataflow/{run_id}/_live/{process}/{component}"
+
+
+def ready_key(run_id: str, process: str = "*") -> str:
+    return f"dataflow/{run_id}/_ready/{process}"
+
+
+def encode(tick: int, sample: Any) -> bytes:
+    if sample is None:
+        return HEADER.pack(tick, 0, 0, _MARK)
+    return HEADER.pack(tick, sample.t, sample.seq, _DATA) + sample.value._raw
+
+
+def decode_header(buf: bytes) -> tuple[int, int, int, bool]:
+    if len(buf) < HEADER.size:
+        raise DecodeError(f"{len(buf)} bytes is shorter than the {HEADER.size}-byte sample header")
+    tick, t, seq, flag = HEADER.unpack_from(buf, 0)
+    if flag not in (_MARK, _DATA):
+        raise DecodeError(f"bad sample flag {flag}")
+    return tick, t, seq, flag == _DATA
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free right now on ``host`` (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
+                 multicast: bool = False, extra: dict[str, Any] | None = None):
+    """A zenoh Config: explicit endpoints, multicast scouting off, no scouting delay, no shared
+    memory (our payloads are small and a killed process would leave segments behind)."""
+    import zenoh
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "true" if multicast else "false")
+    conf.insert_json5("scouting/delay", "0")
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    try:
+        conf.insert_json5("transport/shared_memory/enabled", "false")
+    except Exception:  # pragma: no cover - builds without shm support
+        pass
+    for k, v in (extra or {}).items():
+        conf.insert_json5(k, json.dumps(v))
+    return conf
+
+
+def open_session(**kw: Any):
+    import zenoh
+    return zenoh.open(zenoh_config(**kw))
+
+
+def publisher(session: Any, key: str):
+    import zenoh
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                     reliability=zenoh.Reliability.RELIABLE, express=True)

@@ -1,0 +1,267 @@
+"""A worker process: hosts the components of one placement group.
+
+Started by the supervisor as ``python -m dataflow.worker --run-id ID --process NAME
+--components a,b`` (so ``ps`` shows what it runs), with its spec as JSON on stdin.  It executes
+inside zenoh's callbacks: a sample or a horizon update arrives, the ready steps run at once and
+publish, so a hop costs one delivery and no thread hand-off.  Any exception is caught (zenoh would
+print and swallow it), reported on ``_ctl/error`` and ends the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import signal
+import struct
+import sys
+import threading
+import traceback
+from typing import Any
+
+from .executor import Executor, StepError
+from .graph import RECORDER, parse_graph
+from .runtime import RunError, build_nodes, start_components, _teardown
+from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_session,
+                        publisher, ready_key)
+from .sample import Sample
+
+_Q = struct.Struct("<q")
+
+EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
+
+
+class Worker:
+    def __init__(self, spec: dict[str, Any]):
+        self.spec = spec
+        self.run_id = spec["run_id"]
+        self.process = spec["process"]
+        self.names: list[str] = spec["components"]
+        self.graph = parse_graph(spec["graph_text"], file=spec["graph_file"], base_dir=spec["base_dir"])
+        clk = self.graph.clock
+        self.n_ticks = clk.n_ticks
+        self.realtime = clk.mode == "realtime"
+        self.report_every = 1 if self.realtime else max(1, clk.window // 4)
+        rec = spec.get("record_path")
+        info = spec.get("recorder_info")
+        if info is not None:
+            info = dict(info)
+            info["topics"] = self.graph.topics
+        self.nodes = build_nodes(self.graph, self.names, record_path=pathlib.Path(rec) if rec else None,
+                                 info=info)
+        self.ex = Executor(self.nodes, self.n_ticks)
+        self.ex.connect_local()
+        self.lock = threading.RLock()
+        self.horizon = -1
+        self.reported = -1
+        self.finished = threading.Event()
+        self.exit_code = EXIT_OK
+        self.failed = False
+        self.set_up: list = []
+        self.session = None
+        self.types = self.graph.topics
+
+    # ----- zenoh wiring ------------------------------------------------------------------------
+    def open(self) -> None:
+        s = self.spec
+        self.session = open_session(listen=s["listen"], connect=s["connect"])
+        local_topics = {o.topic for n in self.nodes for o in n.out_list}
+        consumers = {}
+        for c in self.graph.components.values():
+            for e in c.inputs:
+                consumers.setdefault(e.topic, set()).add(self.graph.components[c.name].process)
+        self._pubs = []
+        for n in self.nodes:
+            for out in n.out_list:
+                if consumers.get(out.topic, set()) - {self.process}:
+                    pub = publisher(self.session, data_key(self.run_id, out.topic))
+                    self._pubs.append(pub)
+                    out.remote = self._sender(pub)
+        self._subs = []
+        for topic in self.ex.remote_topics():
+            self._subs.append(self.session.declare_subscriber(data_key(self.run_id, topic), self._receiver(topic)))
+        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "horizon"), self._on_horizon))
+        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "stop"), self._on_stop))
+        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event))
+        self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
+        self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
+
+    def _sender(self, pub):
+        put = pub.put
+
+        def send(tick: int, sample: Sample | None) -> None:
+            put(encode(tick, sample))
+        return send
+
+    def _receiver(self, topic: str):
+        mtype = self.types[topic]
+        deliver = self.ex.deliver
+
+        def on_sample(zs) -> None:
+            try:
+                buf = zs.payload.to_bytes()
+                tick, t, seq, has = decode_header(buf)
+                if has:
+                    try:
+                        msg = mtype.from_bytes(buf[25:])
+                    except ValueError as exc:
+                        raise DecodeError(str(exc)) from None
+                    s = Sample(t, seq, msg)
+                else:
+                    s = None
+                with self.lock:
+                    deliver(topic, tick, s)
+                    self._advance()
+            except DecodeError as exc:
+                self.fail(None, f"cannot decode a sample on topic {topic!r}: {exc}")
+            except BaseException as exc:  # zenoh would swallow it
+                self._fail_exc(exc)
+        return on_sample
+
+    def _on_horizon(self, zs) -> None:
+        try:
+            (h,) = _Q.unpack(zs.payload.to_bytes())
+            with self.lock:
+                if h > self.horizon:
+                    self.horizon = h
+                    self._advance()
+        except BaseException as exc:
+            self._fail_exc(exc)
+
+    def _on_stop(self, zs) -> None:
+        try:
+            msg = json.loads(zs.payload.to_bytes())
+            with self.lock:
+                rec = next((n.comp for n in self.nodes if n.name == RECORDER), None)
+                if rec is not None and msg.get("summary"):
+                    rec.run_event("summary", msg["summary"])
+                if msg.get("status") != "completed" and not self.failed:
+                    self.exit_code = EXIT_FAILED if msg.get("status") == "failed" else self.exit_code
+            self.finished.set()
+        except BaseException as exc:
+            self._fail_exc(exc)
+
+    def _on_event(self, zs) -> None:
+        try:
+            msg = json.loads(zs.payload.to_bytes())
+            with self.lock:
+                for n in self.nodes:
+                    n.comp.run_event(msg["kind"], msg["data"])
+        except BaseException as exc:
+            self._fail_exc(exc)
+
+    def _on_supervisor(self, zs) -> None:
+        import zenoh
+        if zs.kind == zenoh.SampleKind.DELETE and not self.finished.is_set():
+            self.exit_code = EXIT_ORPHANED
+            self.finished.set()
+
+    # ----- running -----------------------------------------------------------------------------
+    def _advance(self) -> None:
+        if self.failed:
+            return
+        try:
+            self.ex.run_ready(self.horizon)
+        except StepError as exc:
+            self.fail(exc.component, str(exc))
+            return
+        p = self.ex.progress
+        if p >= self.reported + self.report_every or (p == self.n_ticks - 1 and p > self.reported):
+            self.reported = p
+            self._progress_pub.put(_Q.pack(p))
+
+    def _fail_exc(self, exc: BaseException) -> None:
+        self.fail(None, f"{type(exc).__name__}: {exc}", tb=traceback.format_exc())
+
+    def fail(self, component: str | None, message: str, tb: str | None = None) -> None:
+        with self.lock:
+            if self.failed:
+                return
+            self.failed = True
+            self.exit_code = EXIT_FAILED
+        if tb:
+            sys.stderr.write(tb)
+        try:
+            self._error_pub.put(json.dumps({"process": self.process, "component": component,
+                                            "message": message}).encode())
+        finally:
+            self.finished.set()
+
+    def run(self) -> int:
+        lt = None
+        tokens = []
+        try:
+            self.open()
+            try:
+                start_components(self.nodes, self.set_up)
+            except RunError as exc:
+                self.fail(exc.component, str(exc))
+                raise
+            liv = self.session.liveliness()
+            sup = liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor, history=True)
+            for n in self.nodes:
+                tokens.append(liv.declare_token(live_key(self.run_id, self.process, n.name)))
+            # ready once this process sees every component of the graph: their subscribers were
+            # declared before their tokens, so our publications now reach them
+            everyone = {(c.process, c.name) for c in self.graph.components.values()}
+            seen: set = set()
+            got_all = threading.Event()
+
+            def on_live(zs) -> None:
+                parts = str(zs.key_expr).split("/")
+                seen.add((parts[-2], parts[-1]))
+                if everyone <= seen:
+                    got_all.set()
+            lt = liv.declare_subscriber(live_key(self.run_id, "*", "*"), on_live, history=True)
+            timeout = float(self.spec.get("start_timeout", 30.0))
+            if not got_all.wait(timeout):
+                missing = sorted(n for p, n in everyone - seen)
+                self.fail(None, f"process {self.process!r} never saw component(s) {', '.join(missing)}")
+            else:
+                tokens.append(liv.declare_token(ready_key(self.run_id, self.process)))
+            self.finished.wait()
+            sup.undeclare()
+        except RunError:
+            pass
+        except BaseException as exc:
+            self._fail_exc(exc)
+        finally:
+            with self.lock:
+                self.failed = True  # no more steps
+                errs = _teardown(self.set_up)
+            for e in errs:
+                sys.stderr.write(e + "\n")
+            try:
+                if lt is not None:
+                    lt.undeclare()
+                for tok in tokens:
+                    tok.undeclare()
+                if self.session is not None:
+                    self.session.close()
+            except Exception:
+                pass
+        return self.exit_code
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="dataflow.worker")
+    ap.add_argument("--run-id", required=True)
+    ap.add_argument("--process", required=True)
+    ap.add_argument("--components", required=True)
+    args = ap.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the supervisor decides how a run ends
+    spec = json.loads(sys.stdin.read())
+    spec.setdefault("run_id", args.run_id)
+    spec.setdefault("process", args.process)
+    spec.setdefault("components", args.components.split(","))
+    w = Worker(spec)
+    signal.signal(signal.SIGTERM, lambda *_: w.fail(None, f"process {w.process!r} received SIGTERM"))
+    code = w.run()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)   # do not wait for zenoh's threads
+
+
+if __name__ == "__main__":
+    sys.exit(main())
