@@ -248,7 +248,7 @@ CORNERS = [
 
 def _layout(a: float, b: float, c: float) -> list[Segment]:
     """Straights a (start), b and c are solved for closure; the others are fixed."""
-    fixed = [120.0, None, 60.0, None]
+    fixed = [90.0, None, 50.0, None]
     segs = [straight(a)]
     for i, (r, ang, lc) in enumerate(CORNERS):
         segs += corner(r, ang, lc)
@@ -268,7 +268,7 @@ def _solve_closure() -> list[Segment]:
     the corners turn by 360 degrees in total); a is set for a ~1.3 km lap."""
     from scipy.optimize import fsolve
 
-    a = 170.0
+    a = 90.0
 
     def resid(bc):
         tr = Track(_layout(a, abs(bc[0]) + 1.0, abs(bc[1]) + 1.0), ds=1.0)
