@@ -39,8 +39,12 @@ class Variant:
     name: str
     echo_put: str = "publisher"       # "publisher" (declared Publisher.put) | "session" (Session.put)
     express: bool = False             # express=True on publishers / puts (skip batching wait)
-    handler: str = "callback"         # "callback" (both sides driven from zenoh callbacks)
-    #                                   | "fifo" (FifoChannel + recv() loop in the main thread)
+    handler: str = "callback"         # "callback": both sides driven from zenoh callbacks (plain
+    #                                     Python function = handlers.Callback(f, indirect=True):
+    #                                     zenoh-python runs it on its own Python thread)
+    #                                   | "direct": handlers.Callback(f, indirect=False), runs on
+    #                                     the zenoh network thread itself (one hop less)
+    #                                   | "fifo": FifoChannel + recv() loop in the main thread
     pin: str = "none"                 # "none" | "same" (both on cpu 0) | "split" (cpu 0 / cpu 1)
     payload: int = 64                 # bytes
     config: dict = field(default_factory=dict)   # extra json5 key -> json value
@@ -61,6 +65,7 @@ VARIANTS: list[Variant] = [
     Variant("session_put", echo_put="session"),              # (a)
     Variant("express", express=True),                        # (b)
     Variant("fifo_recv", handler="fifo"),                    # (c)
+    Variant("direct_callback", handler="direct"),            # (c') Callback(indirect=False)
     Variant("pin_same_core", pin="same"),                    # (d)
     Variant("pin_split_cores", pin="split"),                 # (d')
     Variant("payload_1KiB", payload=1024),                   # (e)
@@ -79,6 +84,13 @@ VARIANTS: list[Variant] = [
     Variant("lowlat+handover+pin_same", pin="same", config=LOWLAT,
             env={"ZENOH_RUNTIME": RT_HANDOVER}),
     Variant("lowlat+handover+pin_split", pin="split", config=LOWLAT,
+            env={"ZENOH_RUNTIME": RT_HANDOVER}),
+    Variant("lowlat+direct", handler="direct", config=LOWLAT),
+    Variant("lowlat+handover+direct", handler="direct", config=LOWLAT,
+            env={"ZENOH_RUNTIME": RT_HANDOVER}),
+    Variant("lowlat+handover+fifo", handler="fifo", config=LOWLAT,
+            env={"ZENOH_RUNTIME": RT_HANDOVER}),
+    Variant("lowlat+handover+direct+pin_same", handler="direct", pin="same", config=LOWLAT,
             env={"ZENOH_RUNTIME": RT_HANDOVER}),
 ]
 
@@ -127,6 +139,13 @@ def _seq_of(zbytes) -> int:
     return int.from_bytes(b[1:9], "little")
 
 
+def _wrap(zenoh, fn, handler: str):
+    """Plain function (zenoh-python wraps it as Callback(fn, indirect=True)) or direct."""
+    if handler == "direct":
+        return zenoh.handlers.Callback(fn, indirect=False)
+    return fn
+
+
 def _keys(run: str) -> tuple[str, str]:
     return f"bench/{run}/ping", f"bench/{run}/pong"
 
@@ -152,7 +171,7 @@ def _echo_main(vd: dict, port: int, run: str, q) -> None:
             def send(payload):
                 s.put(pong_key, payload, congestion_control=BLOCK, express=v.express)
 
-        if v.handler == "callback":
+        if v.handler in ("callback", "direct"):
             stop = threading.Event()
             errors: list[BaseException] = []
 
@@ -165,7 +184,7 @@ def _echo_main(vd: dict, port: int, run: str, q) -> None:
                     errors.append(e)
                     stop.set()
 
-            sub = s.declare_subscriber(ping_key, on_ping)
+            sub = s.declare_subscriber(ping_key, _wrap(zenoh, on_ping, v.handler))
             stop.wait(max(0.0, deadline - time.monotonic()))
             sub.undeclare()
             if errors:
@@ -206,7 +225,7 @@ def _pinger_main(vd: dict, port: int, run: str, n: int, warmup: int, q) -> None:
         got = threading.Event()
         errors: list[BaseException] = []
 
-        if v.handler == "callback":
+        if v.handler in ("callback", "direct"):
             def on_pong(sample):
                 try:
                     t1 = perf()
@@ -231,7 +250,7 @@ def _pinger_main(vd: dict, port: int, run: str, n: int, warmup: int, q) -> None:
                     errors.append(e)
                     done.set()
 
-            sub = s.declare_subscriber(pong_key, on_pong)
+            sub = s.declare_subscriber(pong_key, _wrap(zenoh, on_pong, v.handler))
         else:
             sub = s.declare_subscriber(pong_key, zenoh.handlers.FifoChannel(1024))
 
@@ -242,7 +261,7 @@ def _pinger_main(vd: dict, port: int, run: str, n: int, warmup: int, q) -> None:
         t_hs = time.monotonic()
         for k in range(len(hello)):
             pub.put(hello[k])
-            if v.handler == "callback":
+            if v.handler != "fifo":
                 if got.wait(0.05):
                     ok = True
                     break
@@ -266,7 +285,7 @@ def _pinger_main(vd: dict, port: int, run: str, n: int, warmup: int, q) -> None:
                     break
 
         t_start = time.perf_counter()
-        if v.handler == "callback":
+        if v.handler != "fifo":
             state["t0"] = perf()
             state["i"] = 0
             pub.put(payloads[0])
@@ -375,6 +394,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"unknown variant(s): {sorted(unknown)}; known: {[v.name for v in VARIANTS]}")
 
     per: dict[str, list[dict]] = {v.name: [] for v in variants}
+    load0 = _load()
     for r in range(args.repeats):                 # interleave so drift hits all variants alike
         for v in variants:
             try:
@@ -383,7 +403,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"# {v.name} repeat {r}: FAILED {type(e).__name__}: {e}", file=sys.stderr)
 
     print(f"zenoh {_zenoh_version()}  cpus={os.cpu_count()}  n={args.n} warmup={args.warmup} "
-          f"repeats={args.repeats}  (round trip, microseconds; median of per-run medians)")
+          f"repeats={args.repeats}  loadavg(1m) before={load0} after={_load()}")
+    print("(round trip in microseconds; median over runs of each run's median / p10 / p90 / p99;"
+          " noisy when other processes use the cores: compare variants within one run)")
     print(f"{'variant':26s} {'median':>8s} {'p10':>8s} {'p90':>8s} {'p99':>8s}  runs(medians)")
     summary = {}
     for v in variants:
@@ -408,6 +430,13 @@ def main(argv: list[str] | None = None) -> int:
         out["variants_us"] = {k: round(s["median"], 1) for k, s in summary.items()}
     print(json.dumps(out))
     return 0
+
+
+def _load() -> str:
+    try:
+        return "%.2f" % os.getloadavg()[0]
+    except OSError:
+        return "?"
 
 
 def _zenoh_version() -> str:

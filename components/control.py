@@ -355,34 +355,63 @@ def _discrete_loop(v: float, ts: float, p: BicycleParams, delay: int):
     return A, B, C
 
 
-def ultimate_gain_lateral(v: float = 20.0, ts: float = 0.005, delay: int = 1,
-                          p: BicycleParams = BicycleParams()) -> tuple[float, float]:
-    """(Ku [deg/m], Pu [s]): the P-only gain u = -K e_y at which the discrete lateral loop (ZOH,
-    ``delay`` samples of transport delay, as a delay-1 feedback edge) reaches the stability limit,
-    and the oscillation period there (Ziegler-Nichols' oscillation method, on the linear model).
+def lateral_pid_spectral_radius(v: float, kp: float, ki: float, kd: float, tf: float = 0.05,
+                                ts: float = 0.005, delay: int = 1,
+                                p: BicycleParams = BicycleParams()) -> float:
+    """Spectral radius of the discrete closed loop: linear lateral bicycle at speed v (ZOH,
+    ``delay`` samples of input delay, as the delay-1 feedback edge) under the :class:`PID` law
+    u [deg] = Kp e + Ki int e + filtered Kd de with e = -e_y.  Stable iff < 1.
     """
     A, B, C = _discrete_loop(v, ts, p, delay)
+    n = A.shape[0]
+    N = n + 3  # plant, integral I (I_{k+1} = I_k + Ki Ts e_k), D_{k-1}, e_{k-1}
+    a = tf / (tf + ts)
+    g = kd / (tf + ts)
+    ek = np.zeros(N)
+    ek[:n] = -C[0]
+    dk = np.zeros(N)  # D_k = a D_{k-1} + g (e_k - e_{k-1})
+    dk[:n] = -g * C[0]
+    dk[n + 1] = a
+    dk[n + 2] = -g
+    uk = kp * ek + dk
+    uk[n] += 1.0
+    M = np.zeros((N, N))
+    M[:n, :n] = A
+    M[:n, :] += B @ uk[None, :]
+    M[n, :] = ki * ts * ek
+    M[n, n] += 1.0
+    M[n + 1, :] = dk
+    M[n + 2, :] = ek
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
 
-    def rho(k):
-        return float(np.max(np.abs(np.linalg.eigvals(A - k * B @ C))))
 
-    # P-only on a double-integrator-like plant: marginal at small gains (integrator chain), so
-    # search the gain at which the spectral radius crosses 1 from the damped side.
-    ks = np.geomspace(1e-3, 1e3, 601)
-    rs = np.array([rho(k) for k in ks])
-    stable = rs < 1.0
-    idx = np.where(stable[:-1] & ~stable[1:])[0]
-    if len(idx) == 0:
-        raise RuntimeError("no stability limit found for the P-only lateral loop")
-    lo, hi = ks[idx[0]], ks[idx[0] + 1]
-    for _ in range(80):
-        mid = math.sqrt(lo * hi)
-        if rho(mid) < 1.0:
-            lo = mid
-        else:
-            hi = mid
-    ku = lo
-    ev = np.linalg.eigvals(A - hi * B @ C)
-    crit = ev[np.argmax(np.abs(ev))]
-    pu = 2.0 * math.pi * ts / abs(np.angle(crit))
-    return ku, pu
+def p_only_lateral_is_unstable(v: float = 20.0, gains=np.geomspace(0.01, 100.0, 41),
+                               ts: float = 0.005, p: BicycleParams = BicycleParams()) -> bool:
+    """True when the P-only loop u = -K e_y is unstable for every K in ``gains``: then the
+    Ziegler-Nichols oscillation method has no critical gain to start from (the plant phase from
+    steering to e_y lies below -180 degrees at low frequency: double integrator + tire lag)."""
+    return all(lateral_pid_spectral_radius(v, k, 0.0, 0.0, ts=ts, p=p) > 1.0 for k in gains)
+
+
+def pole_placement_pid(b: float, wn: float, zeta: float, p_int: float) -> dict[str, float]:
+    """PID gains for e'' = -b u (u = Kp e + Ki int e + Kd de): closed loop
+    (s^2 + 2 zeta wn s + wn^2)(s + p_int) = s^3 + b Kd s^2 + b Kp s + b Ki."""
+    a2 = 2.0 * zeta * wn + p_int
+    a1 = wn * wn + 2.0 * zeta * wn * p_int
+    a0 = wn * wn * p_int
+    return {"kp": a1 / b, "ki": a0 / b, "kd": a2 / b}
+
+
+#: Retuned baseline lateral PID [deg/m, deg/(m.s), deg/(m/s)] (e = -e_y, steer in degrees).
+#: Ziegler-Nichols' oscillation method has no critical gain on this plant (P-only on e_y is
+#: unstable at every gain, see :func:`p_only_lateral_is_unstable`), so the gains come from pole
+#: placement on the double-integrator approximation near 20 m/s, b = C_f / m = 1.09 m/s^2 per
+#: degree: poles wn = 1.4 rad/s (the MFC's), zeta = 0.7, integral pole -0.3 rad/s, i.e.
+#: Kp = 2.34, Ki = 0.54, Kd = 2.07, derivative filter 50 ms; checked stable on the linear bicycle
+#: with the 1-tick delay from 10 to 30 m/s (gains twice as fast lose stability at 30 m/s).
+PID_RETUNED_LATERAL = {k: round(v, 3) for k, v in pole_placement_pid(
+    1.0e5 / 1600.0 * RAD_PER_DEG, 1.4, 0.7, 0.3).items()}
+#: Retuned longitudinal PID: the paper's speed gains are stable on the speed loop (first-order
+#: plant, gain b about 2.1 m/s^2 per kN.m: (1 + b Kd) s^2 + b Kp s + b Ki, poles
+#: -0.75 +- 0.42j rad/s) and are kept.
+PID_RETUNED_LONGITUDINAL = dict(PID_PAPER_LONGITUDINAL)

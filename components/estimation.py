@@ -130,7 +130,10 @@ def f_estimate_batch(z, u, ts: float, tau: float, alpha: float, nu: int) -> np.n
         v = np.zeros_like(zw)
         v[:, 1:] = np.cumsum(ts * uw, axis=1)
         p[:, 1:] = np.cumsum(ts * v[:, :-1] + 0.5 * ts * ts * uw, axis=1)
-    out[n:] = (zw - alpha * p) @ c
+    w = zw - alpha * p
+    # subtract each window's oldest sample (the kernel annihilates constants): keeps a large
+    # offset of z out of the round-off
+    out[n:] = (w - w[:, :1]) @ c
     return out
 
 
@@ -183,7 +186,7 @@ class RecursiveFEstimator:
     F_est = sum_m a_m S_m with the sliding moment sums S_m = sum_j x_j^m w_j (m = 0..nu: two sums
     for nu = 1, three for nu = 2), updated in O(1) when the window slides (binomial shift).
     A ring buffer of the last N + 1 w values gives the sample that leaves.  Every ``rebase_every``
-    steps, P (and V) is re-based: the kernel annihilates polynomials of degree < nu in time, so
+    steps, P (and V) and a constant offset of w are re-based: the kernel annihilates polynomials of degree < nu in time, so
     subtracting a constant (nu = 1) or an affine function of time (nu = 2) from P changes no
     estimate; the stored w are shifted accordingly and the sums are recomputed exactly (this also
     clears accumulated round-off).  Amortised cost O(1 + N / rebase_every).
@@ -222,6 +225,7 @@ class RecursiveFEstimator:
         self._count = 0
         self._s = np.zeros(self.nu + 1)
         self._since_rebase = 0
+        self._w0 = 0.0  # constant removed from every w (annihilated by the kernel)
         self.last = None
 
     def _recompute(self) -> None:
@@ -244,13 +248,17 @@ class RecursiveFEstimator:
             self._buf[order] += self.alpha * (integ.p - integ.v * ages)
             integ.p = 0.0
             integ.v = 0.0
+        # remove the newest w as a constant offset (z may sit far from 0)
+        newest = self._buf[(self._head - 1) % (n + 1)]
+        self._buf -= newest
+        self._w0 += newest
         self._recompute()
         self._since_rebase = 0
 
     def update(self, z: float, u_prev: float | None = 0.0) -> float | None:
         if self._count > 0:
             self._int.advance(0.0 if u_prev is None else float(u_prev))
-        w_new = float(z) - self.alpha * self._int.p
+        w_new = float(z) - self.alpha * self._int.p - self._w0
         n = self.n
         if self._count < n + 1:
             self._buf[self._count] = w_new
@@ -258,7 +266,7 @@ class RecursiveFEstimator:
             if self._count < n + 1:
                 return None
             self._head = 0
-            self._recompute()
+            self._rebase()
         else:
             w_old = self._buf[self._head]
             self._buf[self._head] = w_new

@@ -307,8 +307,10 @@ def _dugoff(kappa, tan_a, fz, mu, cx, cy):
 
 
 @njit(cache=True)
-def _wheel(xi, yi, cs, sn, vx, vy, r, omega, kap, fz, t_drive, t_brake, p):
-    """One wheel at (xi, yi) [m] from the CoG, steered by the angle whose cos/sin are cs, sn.
+def _wheel(xi, yi, cs, sn, vx, vy, r, omega, kap, fz, fz0, t_drive, t_brake, p):
+    """One wheel at (xi, yi) [m] from the CoG, steered by the angle whose cos/sin are cs, sn,
+    normal load fz [N] (static load fz0).  The slip stiffnesses are proportional to the load
+    (cx, cy at the static load).
     Returns (Fx_w, Fy_w, Fx_body, Fy_body, domega, dkappa, kappa_tire, tan_alpha)."""
     rw = p[P_R]
     vxc = vx - r * yi                 # contact point velocity, body frame
@@ -322,7 +324,8 @@ def _wheel(xi, yi, cs, sn, vx, vy, r, omega, kap, fz, t_drive, t_brake, p):
     defl_rate = us - avx * kap        # = sigma_x dkappa/dt  [m/s]
     dkap = defl_rate / p[P_SIGMA]
     kt = kap + (p[P_TDAMP] / p[P_CX]) * defl_rate
-    fxw, fyw = _dugoff(kt, tan_a, fz, p[P_MU], p[P_CX], p[P_CY])
+    load = fz / fz0
+    fxw, fyw = _dugoff(kt, tan_a, fz, p[P_MU], p[P_CX] * load, p[P_CY] * load)
     resist = t_brake + p[P_FROLL] * fz * rw
     domega = (t_drive - resist * math.tanh(omega / p[P_OMEGA_EPS]) - rw * fxw) / p[P_IW]
     fxb = fxw * cs - fyw * sn
@@ -400,13 +403,13 @@ def _eval(x, u, p, dx, out):
     cs = math.cos(delta)
     sn = math.sin(delta)
     fxw_fl, fyw_fl, fxb_fl, fyb_fl, dw_fl, dk_fl, kt_fl, ta_fl = _wheel(
-        lf, ht, cs, sn, vx, vy, r, x[IW_FL], x[IK_FL], fz_fl, td_f, tb_f, p)
+        lf, ht, cs, sn, vx, vy, r, x[IW_FL], x[IK_FL], fz_fl, fz0f, td_f, tb_f, p)
     fxw_fr, fyw_fr, fxb_fr, fyb_fr, dw_fr, dk_fr, kt_fr, ta_fr = _wheel(
-        lf, -ht, cs, sn, vx, vy, r, x[IW_FR], x[IK_FR], fz_fr, td_f, tb_f, p)
+        lf, -ht, cs, sn, vx, vy, r, x[IW_FR], x[IK_FR], fz_fr, fz0f, td_f, tb_f, p)
     fxw_rl, fyw_rl, fxb_rl, fyb_rl, dw_rl, dk_rl, kt_rl, ta_rl = _wheel(
-        -lr, ht, 1.0, 0.0, vx, vy, r, x[IW_RL], x[IK_RL], fz_rl, 0.0, tb_r, p)
+        -lr, ht, 1.0, 0.0, vx, vy, r, x[IW_RL], x[IK_RL], fz_rl, fz0r, 0.0, tb_r, p)
     fxw_rr, fyw_rr, fxb_rr, fyb_rr, dw_rr, dk_rr, kt_rr, ta_rr = _wheel(
-        -lr, -ht, 1.0, 0.0, vx, vy, r, x[IW_RR], x[IK_RR], fz_rr, 0.0, tb_r, p)
+        -lr, -ht, 1.0, 0.0, vx, vy, r, x[IW_RR], x[IK_RR], fz_rr, fz0r, 0.0, tb_r, p)
 
     # ---- planar dynamics (eq. 1 of the paper, four wheels)
     f_aero = 0.5 * p[P_RHO] * p[P_CD] * p[P_AREA] * vx * abs(vx)

@@ -110,6 +110,7 @@ class Node:
         self.triggers = [b for b in inputs if b.policy == "trigger"]
         self.syncs = [b for b in inputs if b.policy == "sync"]
         self.steps = 0
+        self.failed = False       # a node that raised never steps again (the run is ending)
 
     @property
     def done(self) -> bool:
@@ -155,9 +156,14 @@ class Node:
             try:
                 result = self.comp.step(now, Inputs(values, new))
             except Exception as exc:
+                self.failed = True
                 raise StepError(self.name, k, now, f"{type(exc).__name__}: {exc}") from exc
             self.steps += 1
-        self.publish(k, now, result)
+        try:
+            self.publish(k, now, result)
+        except StepError:
+            self.failed = True
+            raise
         self.next_tick = k + self.period
 
     def publish(self, k: int, now: int, result: dict | None) -> None:
@@ -252,11 +258,21 @@ class Executor:
         while True:
             before = ran
             for n in nodes:
-                if n.next_tick <= horizon and n.next_tick < n.n_ticks and n.ready():
+                if n.next_tick <= horizon and n.next_tick < n.n_ticks and not n.failed and n.ready():
                     n.run_tick()
                     ran += 1
             if ran == before:
                 return ran
+
+    def drain(self, horizon: int) -> None:
+        """After a failure: run what can still run (so the recorder logs every tick completed before
+        it), ignoring further errors."""
+        for _ in range(len(self.nodes) + 1):
+            try:
+                self.run_ready(horizon)
+                return
+            except StepError:
+                continue
 
     def stalled_report(self) -> str:
         parts = []

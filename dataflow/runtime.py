@@ -238,6 +238,7 @@ def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id:
                         raise RunError(f"graph stalled: {ex.stalled_report()}")
         except StepError as exc:
             status, error = "failed", str(exc)
+            ex.drain(clock.released)
         except RunError as exc:
             status, error = "failed", str(exc)
         finally:

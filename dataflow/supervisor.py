@@ -168,17 +168,20 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         break
                     if st.error is not None:
                         raise _Abort(st.error)
-                    if st.lost:
-                        proc, comp = st.lost[0]
-                        w = workers.get(proc)
-                        code = w.poll() if w else None
-                        raise _Abort(f"component {comp!r} (process {proc!r}, pid {w.pid if w else '?'}) "
-                                     f"{_describe_exit(code) if code is not None else 'disappeared'}",
-                                     comp)
                     dead = _dead(workers)
+                    if st.lost and not dead:
+                        proc = st.lost[0][0]
+                        w = workers.get(proc)
+                        try:   # the token went first; give the exit status a moment to show
+                            code = w.wait(0.5) if w else None
+                        except subprocess.TimeoutExpired:
+                            code = None
+                        why = _describe_exit(code) if code is not None else "lost its liveliness token"
+                        raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid if w else '?'}) "
+                                     f"{why}", groups[proc][0])
                     if dead:
                         proc, code = dead[0]
-                        raise _Abort(f"component(s) {', '.join(groups[proc])} (process {proc!r}, pid "
+                        raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid "
                                      f"{workers[proc].pid}) {_describe_exit(code)}{_tail(logs[proc])}",
                                      groups[proc][0])
                     low = min(st.progress.values())
@@ -237,6 +240,12 @@ class _Abort(Exception):
     def __init__(self, message: str, component: str | None = None):
         super().__init__(message)
         self.component = component
+
+
+def _who(names: list[str]) -> str:
+    if len(names) == 1:
+        return f"component {names[0]!r}"
+    return "components " + ", ".join(repr(n) for n in names)
 
 
 def _dead(workers: dict[str, subprocess.Popen]) -> list[tuple[str, int]]:

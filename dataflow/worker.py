@@ -56,8 +56,11 @@ class Worker:
         self.horizon = -1
         self.reported = -1
         self.finished = threading.Event()
+        self.quiet = threading.Event()    # never set: a timed wait
         self.exit_code = EXIT_OK
-        self.failed = False
+        self.failed = False       # an error was reported
+        self.stopped = False      # no more steps (tearing down)
+        self.drain = False        # the run was aborted: let the recorder catch up first
         self.set_up: list = []
         self.session = None
         self.types = self.graph.topics
@@ -136,8 +139,10 @@ class Worker:
                 rec = next((n.comp for n in self.nodes if n.name == RECORDER), None)
                 if rec is not None and msg.get("summary"):
                     rec.run_event("summary", msg["summary"])
-                if msg.get("status") != "completed" and not self.failed:
-                    self.exit_code = EXIT_FAILED if msg.get("status") == "failed" else self.exit_code
+                if msg.get("status") != "completed":
+                    self.drain = True
+                    if not self.failed and msg.get("status") == "failed":
+                        self.exit_code = EXIT_FAILED
             self.finished.set()
         except BaseException as exc:
             self._fail_exc(exc)
@@ -159,7 +164,7 @@ class Worker:
 
     # ----- running -----------------------------------------------------------------------------
     def _advance(self) -> None:
-        if self.failed:
+        if self.stopped:
             return
         try:
             self.ex.run_ready(self.horizon)
@@ -179,6 +184,7 @@ class Worker:
             if self.failed:
                 return
             self.failed = True
+            self.drain = True
             self.exit_code = EXIT_FAILED
         if tb:
             sys.stderr.write(tb)
@@ -187,6 +193,19 @@ class Worker:
                                             "message": message}).encode())
         finally:
             self.finished.set()
+
+    def _drain(self, quiet_s: float = 0.2, limit_s: float = 3.0) -> None:
+        """The run was aborted: keep stepping while samples still come in (so the log holds every
+        tick completed before the failure), until nothing moved for ``quiet_s``."""
+        from .clock import monotonic_ns
+        end = monotonic_ns() + int(limit_s * 1e9)
+        while monotonic_ns() < end:
+            with self.lock:
+                before = [n.next_tick for n in self.nodes]
+            self.quiet.wait(quiet_s)
+            with self.lock:
+                if [n.next_tick for n in self.nodes] == before:
+                    return
 
     def run(self) -> int:
         lt = None
@@ -221,6 +240,8 @@ class Worker:
             else:
                 tokens.append(liv.declare_token(ready_key(self.run_id, self.process)))
             self.finished.wait()
+            if self.drain and any(n.name == RECORDER for n in self.nodes):
+                self._drain()
             sup.undeclare()
         except RunError:
             pass
@@ -228,7 +249,7 @@ class Worker:
             self._fail_exc(exc)
         finally:
             with self.lock:
-                self.failed = True  # no more steps
+                self.stopped = True  # no more steps
                 errs = _teardown(self.set_up)
             for e in errs:
                 sys.stderr.write(e + "\n")

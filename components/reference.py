@@ -1,0 +1,151 @@
+"""The desired trajectory rebuilt from a recorded drive, as the paper does (section "Lateral
+deviation calculation", eqs. 'corbure' and 'Model_trajectory'), and its component.
+
+    s = int V_x dt,  rho_d = a_y / V_x^2,  psi_d = psi_0 + int rho_d ds,
+    x_d = x_0 + int cos(psi_d) ds,  y_d = y_0 + int sin(psi_d) ds,
+
+indexed by the recording's time.  psi_d is a course angle (yaw differs from it by the sideslip),
+and the rebuilt path is not exactly the recorded one (it misses the -a_x sin(beta) / V^2 term of
+the curvature and drifts by about 1 m per km on a gentle drive): controllers track the rebuilt
+reference; the recorded x, y, yaw ride along for reporting.
+
+Integration: cumulative trapezoid on the recording's samples (second order; at 5 ms and 20 m/s the
+error on a 40 m circle is below 1e-4 m per lap).  Derivatives of the recorded signals (dV_d/dt,
+and V_y, r with their first and second derivatives for the flatness controller's z2 reference)
+by Savitzky-Golay differentiation (``deriv_window`` samples, polynomial order 3), or central
+differences when ``deriv_window`` < 5.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from dataflow import Component, Message, Output
+
+__all__ = ["Reference", "ReferenceTrajectory", "rebuild_reference", "RecordedReference"]
+
+
+class Reference(Message):
+    """The desired trajectory at one time (all SI)."""
+
+    s: float = 0.0  # [m] path length coordinate s_d = int V_x dt
+    x: float = 0.0  # [m] desired position x_d
+    y: float = 0.0  # [m] desired position y_d
+    psi: float = 0.0  # [rad] desired heading psi_d (a course angle), unwrapped
+    kappa: float = 0.0  # [1/m] curvature rho_d = a_y / V_x^2
+    dpsi: float = 0.0  # [rad/s] d psi_d / dt = rho_d V_x
+    v: float = 0.0  # [m/s] desired longitudinal speed V_x
+    dv: float = 0.0  # [m/s^2] dV_x,d / dt
+    ax: float = 0.0  # [m/s^2] recorded longitudinal acceleration
+    ay: float = 0.0  # [m/s^2] recorded lateral acceleration
+    vy: float = 0.0  # [m/s] recorded lateral speed V_y (flatness reference)
+    dvy: float = 0.0  # [m/s^2] dV_y / dt
+    ddvy: float = 0.0  # [m/s^3] d^2 V_y / dt^2
+    r: float = 0.0  # [rad/s] recorded yaw rate
+    dr: float = 0.0  # [rad/s^2]
+    ddr: float = 0.0  # [rad/s^3]
+    x_rec: float = 0.0  # [m] recorded position (the "actual" drive, for reports)
+    y_rec: float = 0.0  # [m]
+    yaw_rec: float = 0.0  # [rad] recorded yaw
+    torque_rec: float = 0.0  # [N.m] recorded driver torque
+    steer_rec: float = 0.0  # [rad] recorded road-wheel angle
+    valid: bool = True  # False outside the recording (values held at the nearest end)
+
+
+_SIGNALS = [f for f in Reference.fields if f != "valid"]
+
+
+def _deriv(y: np.ndarray, dt: float, order: int, window: int) -> np.ndarray:
+    if len(y) < 3:
+        return np.zeros_like(y)
+    if window >= 5 and len(y) >= window:
+        w = window if window % 2 == 1 else window + 1
+        return savgol_filter(y, w, 3, deriv=order, delta=dt, mode="interp")
+    d = np.gradient(y, dt)
+    return d if order == 1 else np.gradient(d, dt)
+
+
+def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(y)
+    out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))
+    return out
+
+
+@dataclass
+class ReferenceTrajectory:
+    """Arrays on the recording's time grid (t in seconds); :meth:`at` interpolates."""
+
+    t: np.ndarray
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    kappa: np.ndarray
+    dpsi: np.ndarray
+    v: np.ndarray
+    dv: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    vy: np.ndarray
+    dvy: np.ndarray
+    ddvy: np.ndarray
+    r: np.ndarray
+    dr: np.ndarray
+    ddr: np.ndarray
+    x_rec: np.ndarray
+    y_rec: np.ndarray
+    yaw_rec: np.ndarray
+    torque_rec: np.ndarray
+    steer_rec: np.ndarray
+
+    def at(self, t: float) -> dict[str, float]:
+        """Values at time t [s] (linear interpolation; held at the ends; 'valid' says which)."""
+        out = {name: float(np.interp(t, self.t, getattr(self, name)))
+               for name in _SIGNALS}
+        out["valid"] = bool(self.t[0] <= t <= self.t[-1])
+        return out
+
+
+def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: float = 0.0,
+                      ax=None, vy=None, r=None, x_rec=None, y_rec=None, yaw_rec=None,
+                      torque_rec=None, steer_rec=None, deriv_window: int = 9,
+                      v_min: float = 0.5) -> ReferenceTrajectory:
+    """The paper's reference from recorded V_x [m/s] and a_y [m/s^2] sampled at times t [s].
+
+    x0, y0, psi0: initial position and course (the paper's s_0 initial condition; use the
+    recording's first position and course to compare in the recording's frame).  Curvature is set
+    to 0 where V_x < v_min (standstill: a_y / V_x^2 undefined).
+    """
+    t = np.asarray(t, dtype=float)
+    vx = np.asarray(vx, dtype=float)
+    ay = np.asarray(ay, dtype=float)
+    n = len(t)
+    if n < 2 or vx.shape != t.shape or ay.shape != t.shape:
+        raise ValueError("t, vx and ay must be arrays of one length >= 2")
+    if np.any(np.diff(t) <= 0.0):
+        raise ValueError("t must increase strictly")
+    dt = float(np.median(np.diff(t)))
+
+    def opt(a):
+        return np.zeros(n) if a is None else np.asarray(a, dtype=float)
+
+    s = _cumtrapz(vx, t)
+    moving = np.abs(vx) >= v_min
+    kappa = np.where(moving, ay / np.where(moving, vx * vx, 1.0), 0.0)  # eq. 'corbure'
+    psi = psi0 + _cumtrapz(kappa, s)  # eq. 'Model_trajectory'
+    x = x0 + _cumtrapz(np.cos(psi), s)
+    y = y0 + _cumtrapz(np.sin(psi), s)
+    vy_a, r_a = opt(vy), opt(r)
+    return ReferenceTrajectory(
+        t=t, s=s, x=x, y=y, psi=psi, kappa=kappa, dpsi=kappa * vx, v=vx,
+        dv=_deriv(vx, dt, 1, deriv_window), ax=opt(ax), ay=ay,
+        vy=vy_a, dvy=_deriv(vy_a, dt, 1, deriv_window), ddvy=_deriv(vy_a, dt, 2, deriv_window),
+        r=r_a, dr=_deriv(r_a, dt, 1, deriv_window), ddr=_deriv(r_a, dt, 2, deriv_window),
+        x_rec=opt(x_rec), y_rec=opt(y_rec), yaw_rec=opt(yaw_rec),
+        torque_rec=opt(torque_rec), steer_rec=opt(steer_rec),
+    )

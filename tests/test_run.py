@@ -1,0 +1,219 @@
+"""Whole runs: the determinism contract, failures, signals, realtime pacing."""
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from dataflow.graph import load_graph, parse_graph
+from dataflow.log import LogError, log_info, raw_messages, read_metadata
+from dataflow.runtime import run_single
+from dataflow.supervisor import run_multi
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+GRAPHS = sorted((ROOT / "graphs").glob("*.yaml"))
+
+
+def messages(path):
+    return [(topic, m.log_time, m.sequence, m.data) for topic, _, m in raw_messages(path)]
+
+
+def run(graph, mode, path):
+    fn = run_single if mode == "single" else run_multi
+    return fn(graph, record_path=path, progress=False)
+
+
+POLICY_GRAPH = """\
+name: mixed
+clock: {period: 5ms, duration: 2s}
+components:
+  src: {type: tests.kit:Source, params: {scale: 0.1}}
+  slow: {type: tests.kit:Source, period: 25ms, params: {scale: 3.0, every: 2}}
+  gain: {type: tests.kit:Gain, inputs: {x: {from: slow/out, policy: trigger}}, process: work}
+  sum: {type: tests.kit:Adder, inputs: {a: src/out, b: {from: sum/y, delay: 1}}, process: work}
+  fifo: {type: tests.kit:Collect, inputs: {x: gain/y}}
+record: {topics: ["*"], process: work}
+"""
+
+
+@pytest.mark.parametrize("graph", ["demo", "mixed"])
+def test_single_and_multi_process_logs_are_bit_identical(tmp_path, graph):
+    g = load_graph(ROOT / "graphs" / "demo.yaml") if graph == "demo" else parse_graph(POLICY_GRAPH, file="m.yaml")
+    a, b = tmp_path / "single.mcap", tmp_path / "multi.mcap"
+    ra, rb = run(g, "single", a), run(g, "multi", b)
+    assert ra.status == rb.status == "completed", (ra.error, rb.error)
+    assert rb.processes == len(g.processes()) > 1
+    ma, mb = messages(a), messages(b)
+    assert len(ma) > 1000
+    assert ma == mb
+    # every sample of every topic is there, in order
+    info = log_info(b)
+    n = g.clock.n_ticks
+    for topic, ti in info.topics.items():
+        seqs = [m[2] for m in mb if m[0] == topic]
+        assert seqs == list(range(len(seqs)))
+        if topic in ("src/out", "plant/y", "controller/u", "setpoint/r", "sum/y"):
+            assert ti.count == n
+
+
+def test_the_log_says_how_to_rerun_it(tmp_path):
+    g = load_graph(ROOT / "graphs" / "demo.yaml", ["controller.kp=1.5"])
+    p = tmp_path / "d.mcap"
+    run_single(g, record_path=p, progress=False, run_id="feedc0ffee00")
+    meta = read_metadata(p)
+    runm = meta["dataflow.run"]
+    assert runm["run_id"] == "feedc0ffee00"
+    assert "kp: 1.5" in runm["graph"]
+    again = parse_graph(runm["graph"], file="from-log")
+    assert again.components["controller"].params.kp == 1.5
+    assert '"numpy"' in runm["versions"] and '"controller"' in runm["seeds"]
+    assert meta["dataflow.summary"]["status"] == 'completed'
+
+
+@pytest.mark.parametrize("path", GRAPHS, ids=[p.stem for p in GRAPHS])
+def test_every_graph_smoke_runs(tmp_path, path):
+    g = load_graph(path, ["clock.duration=0.25s"])
+    r = run_single(g, record_path=tmp_path / "s.mcap", progress=False)
+    assert r.status == "completed", r.error
+    assert r.ticks == g.clock.n_ticks
+    if g.record is not None:
+        assert log_info(tmp_path / "s.mcap").messages > 0
+
+
+BOOM = """\
+name: boom
+clock: {period: 5ms, duration: 5s}
+components:
+  src: {type: tests.kit:Source}
+  boom: {type: tests.kit:Boom, params: {at_tick: 50}, inputs: {x: src/out}}
+"""
+
+
+@pytest.mark.parametrize("mode", ["single", "multi"])
+def test_a_component_that_raises_stops_the_run_with_its_name_and_a_readable_log(tmp_path, mode):
+    g = parse_graph(BOOM, file="b.yaml")
+    p = tmp_path / "b.mcap"
+    r = run(g, mode, p)
+    assert r.status == "failed"
+    assert "component 'boom' failed at tick 50 (t=0.250 s): ZeroDivisionError: boom on purpose" in r.error
+    info = log_info(p)                         # finished, indexed, readable
+    assert info.topics["boom/y"].count == 50
+    assert info.topics["src/out"].count >= 50
+    assert read_metadata(p)["dataflow.summary"]["status"] == 'failed'
+
+
+def _children(pid):
+    out = []
+    for d in pathlib.Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+                ppid = int(stat.rsplit(")", 1)[1].split()[1])
+                if ppid == pid:
+                    out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+def _wait_for(cond, timeout=30.0, step=0.02):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:   # bounded: polls a condition, it does not wait for a fixed time
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError("condition not met in time")
+
+
+LONG = """\
+name: long
+clock: {period: 5ms, duration: 3600s}
+record: {topics: ["*"], chunk_size: 4096}
+components:
+  setpoint: {type: components.demo:Setpoint}
+  plant: {type: components.demo:FirstOrderPlant, inputs: {u: {from: controller/u, delay: 1}}}
+  controller: {type: components.demo:PIController, inputs: {measured: plant/y, setpoint: setpoint/r}}
+"""
+
+
+def _start_cli(tmp_path, *extra):
+    gpath = tmp_path / "long.yaml"
+    gpath.write_text(LONG)
+    log = tmp_path / "long.mcap"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "dataflow", "run", str(gpath), "--record", str(log), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    return proc, log
+
+
+def test_a_killed_worker_stops_the_run_naming_it_and_the_log_stays_readable(tmp_path):
+    proc, log = _start_cli(tmp_path)
+    try:
+        _wait_for(lambda: log.exists() and log.stat().st_size > 50_000)      # mid-run
+        plant = [pid for pid, cmd in _children(proc.pid) if "--process plant" in cmd]
+        assert len(plant) == 1
+        t_kill = time.monotonic()
+        os.kill(plant[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=30)
+        stopped_in = time.monotonic() - t_kill
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert "component 'plant' (process 'plant', pid" in err and "SIGKILL" in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert stopped_in < 5.0
+    info = log_info(log)
+    assert info.topics["plant/y"].count > 100
+    assert read_metadata(log)["dataflow.summary"]["status"] == 'failed'
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("mode", ["single", "multi"])
+def test_sigint_and_sigterm_stop_cleanly_with_a_finished_log(tmp_path, sig, code, mode):
+    extra = ["--single-process"] if mode == "single" else []
+    proc, log = _start_cli(tmp_path, *extra)
+    try:
+        _wait_for(lambda: log.exists() and log.stat().st_size > 20_000)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    assert f"interrupted by {signal.Signals(sig).name}" in err
+    assert log_info(log).messages > 100
+    assert read_metadata(log)["dataflow.summary"]["status"] == 'interrupted'
+    assert _children(proc.pid) == []
+
+
+def test_realtime_paces_ticks_and_counts_overruns(tmp_path):
+    # 40 ticks of 5 ms at speed 1 take >= 195 ms of wall time (tick 39 is released at 195 ms)
+    g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=0.2s", "clock.mode=realtime"])
+    r = run_single(g, record_path=tmp_path / "rt.mcap", progress=False)
+    assert r.status == "completed" and r.ticks == 40
+    assert r.wall_s >= 0.195
+    # at speed 10000 a tick lasts 0.5 us of wall time: every tick overruns, and the log says so
+    g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=0.5s", "clock.mode=realtime",
+                                                    "clock.speed=10000"])
+    p = tmp_path / "rt2.mcap"
+    r = run_single(g, record_path=p, progress=False)
+    assert r.status == "completed" and r.overruns > 50
+    assert log_info(p).topics["clock/overrun"].count == r.overruns
+
+
+def test_a_truncated_log_is_reported_with_a_pointer_to_recover(tmp_path):
+    g = load_graph(ROOT / "graphs" / "demo.yaml")
+    p = tmp_path / "t.mcap"
+    run_single(g, record_path=p, progress=False)
+    data = p.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(LogError, match="truncated.*dataflow recover"):
+        log_info(cut)
