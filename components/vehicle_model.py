@@ -114,6 +114,8 @@ IDELTA = 20     # [rad]   applied road-wheel steer angle (after limits), + left
 ITORQUE = 21    # [N.m]   applied total wheel torque (after limits), + drive / - brake
 NX = 22
 
+KAPPA_MAX = 2.0  # [-] upper bound of the transient slip state (wheel spin; Fx >= 0.98 mu Fz there)
+
 STATE_NAMES = ("X", "Y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "p", "q", "r",
                "omega_fl", "omega_fr", "omega_rl", "omega_rr",
                "kappa_fl", "kappa_fr", "kappa_rl", "kappa_rr", "delta", "torque")
@@ -148,6 +150,7 @@ class VehicleParams:
     cy: float = 5.0e4               # [N/rad] cornering stiffness per tire (axle 1e5) # assumption
     sigma_x: float = 0.2            # [m] longitudinal relaxation length # assumption
     tire_damping: float = 2400.0    # [N.s/m] longitudinal carcass damping (wheel mode zeta ~0.5 at rest) # assumption
+    kappa_relax: float = 0.15       # [-] slip at which the relaxation length has halved (sliding tire) # assumption
     # suspension (per corner) and anti-roll bars (per axle)
     k_susp_f: float = 30.0e3        # [N/m] front spring rate at the wheel (~1.3 Hz) # assumption
     k_susp_r: float = 28.0e3        # [N/m] rear spring rate at the wheel (~1.5 Hz) # assumption
@@ -180,7 +183,7 @@ class VehicleParams:
             if not math.isfinite(v):
                 raise ValueError(f"VehicleParams.{f.name} must be finite, got {v!r}")
         for name in ("mass", "lf", "lr", "track", "ix", "iy", "iz", "r_wheel", "i_wheel", "cx",
-                     "cy", "sigma_x", "g", "omega_eps", "v_min_slip", "steering_ratio"):
+                     "cy", "sigma_x", "kappa_relax", "g", "omega_eps", "v_min_slip", "steering_ratio"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"VehicleParams.{name} must be > 0, got {getattr(self, name)!r}")
         if self.mu < 0.0:
@@ -200,17 +203,17 @@ class VehicleParams:
 
 # Param indices: the order of the dataclass fields (checked at import below).
 P_MASS, P_LF, P_LR, P_TRACK, P_H, P_IX, P_IY, P_IZ = 0, 1, 2, 3, 4, 5, 6, 7
-P_R, P_IW, P_CX, P_CY, P_SIGMA, P_TDAMP = 8, 9, 10, 11, 12, 13
-P_KF, P_KR, P_CF, P_CR, P_ARBF, P_ARBR = 14, 15, 16, 17, 18, 19
-P_RHO, P_CD, P_AREA, P_FROLL, P_G, P_MU = 20, 21, 22, 23, 24, 25
-P_BRAKE_F, P_OMEGA_EPS, P_VMIN = 26, 27, 28
-P_DMAX, P_DRATE, P_TMAX, P_TMIN, P_TRATE, P_STEER_RATIO = 29, 30, 31, 32, 33, 34
-NP = 35
+P_R, P_IW, P_CX, P_CY, P_SIGMA, P_TDAMP, P_KRELAX = 8, 9, 10, 11, 12, 13, 14
+P_KF, P_KR, P_CF, P_CR, P_ARBF, P_ARBR = 15, 16, 17, 18, 19, 20
+P_RHO, P_CD, P_AREA, P_FROLL, P_G, P_MU = 21, 22, 23, 24, 25, 26
+P_BRAKE_F, P_OMEGA_EPS, P_VMIN = 27, 28, 29
+P_DMAX, P_DRATE, P_TMAX, P_TMIN, P_TRATE, P_STEER_RATIO = 30, 31, 32, 33, 34, 35
+NP = 36
 
 _PARAM_INDEX = {
     "mass": P_MASS, "lf": P_LF, "lr": P_LR, "track": P_TRACK, "h_cg": P_H, "ix": P_IX,
     "iy": P_IY, "iz": P_IZ, "r_wheel": P_R, "i_wheel": P_IW, "cx": P_CX, "cy": P_CY,
-    "sigma_x": P_SIGMA, "tire_damping": P_TDAMP, "k_susp_f": P_KF, "k_susp_r": P_KR,
+    "sigma_x": P_SIGMA, "tire_damping": P_TDAMP, "kappa_relax": P_KRELAX, "k_susp_f": P_KF, "k_susp_r": P_KR,
     "c_susp_f": P_CF, "c_susp_r": P_CR, "k_arb_f": P_ARBF, "k_arb_r": P_ARBR, "rho_air": P_RHO,
     "cd": P_CD, "area": P_AREA, "f_roll": P_FROLL, "g": P_G, "mu": P_MU,
     "brake_front_share": P_BRAKE_F, "omega_eps": P_OMEGA_EPS, "v_min_slip": P_VMIN,
@@ -321,8 +324,13 @@ def _wheel(xi, yi, cs, sn, vx, vy, r, omega, kap, fz, fz0, t_drive, t_brake, p):
     vmin = p[P_VMIN]
     tan_a = -vyw / (avx if avx > vmin else vmin)
     us = omega * rw - vxw             # slip velocity [m/s]
-    defl_rate = us - avx * kap        # = sigma_x dkappa/dt  [m/s]
-    dkap = defl_rate / p[P_SIGMA]
+    defl_rate = us - avx * kap        # = sigma dkappa/dt  [m/s]
+    # relaxation length shrinking with the slip (a sliding tread stores no more deflection),
+    # the state kept in [-1, KAPPA_MAX] (locked wheel .. spinning: the force has saturated there)
+    ak = abs(kap)
+    dkap = defl_rate * (1.0 + (ak if ak < 1.0 else 1.0) / p[P_KRELAX]) / p[P_SIGMA]
+    if (kap <= -1.0 and dkap < 0.0) or (kap >= KAPPA_MAX and dkap > 0.0):
+        dkap = 0.0
     kt = kap + (p[P_TDAMP] / p[P_CX]) * defl_rate
     load = fz / fz0
     fxw, fyw = _dugoff(kt, tan_a, fz, p[P_MU], p[P_CX] * load, p[P_CY] * load)

@@ -1,7 +1,9 @@
 """The recorder: a component that writes every sample it is wired to into an MCAP file.
 
-One channel per topic (``component/port``), ``log_time`` = the sample's time ``t`` [ns], the
-sample's ``seq`` as the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
+One channel per topic (``component/port``), ``log_time`` = the sample's time ``t`` [ns],
+``publish_time`` = the simulation time of the tick that published it (they differ for a sensor
+with latency; replay uses it to publish the sample on the same tick), the sample's ``seq`` as
+the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
 message encoding (the wire bytes as they are, which Foxglove and ROS 2 tools read).  The file is
 chunked (zstd by default) and indexed, so a time window reads without scanning.  Metadata
 ``dataflow.run`` holds the graph as run, the run id, the seeds and the package versions;
@@ -88,7 +90,7 @@ class Recorder(Component):
                 continue
             cid = ch[topic]
             for s in samples:
-                add(cid, s.t, s.value._raw, s.t, s.seq)
+                add(cid, s.t, s.value._raw, now, s.seq)
             n += len(samples)
         self.written += n
         return None

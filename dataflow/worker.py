@@ -32,6 +32,13 @@ _Q = struct.Struct("<q")
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
 
 
+def _direct(fn):
+    """Run ``fn`` on zenoh's receiving thread itself: a plain Python callable is handed to a
+    separate Python thread by zenoh-python (``indirect``), one thread hop more per sample."""
+    import zenoh
+    return zenoh.handlers.Callback(fn, indirect=False)
+
+
 class Worker:
     def __init__(self, spec: dict[str, Any]):
         self.spec = spec
@@ -83,7 +90,8 @@ class Worker:
                     out.remote = self._sender(pub)
         self._subs = []
         for topic in self.ex.remote_topics():
-            self._subs.append(self.session.declare_subscriber(data_key(self.run_id, topic), self._receiver(topic)))
+            self._subs.append(self.session.declare_subscriber(data_key(self.run_id, topic),
+                                                              _direct(self._receiver(topic))))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "horizon"), self._on_horizon))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "stop"), self._on_stop))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event))

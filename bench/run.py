@@ -1,0 +1,158 @@
+"""Runtime benchmarks, measured side by side in one run.
+
+    python bench/run.py            # everything (about a minute)
+    python bench/run.py --quick    # fewer ticks and repeats
+
+Prints a table and, as its last line, one JSON object with the medians:
+raw_zenoh_roundtrip_us, runtime_roundtrip_us, loop_hz_multi, loop_hz_single, recorder_msgs_per_s
+(and the ratios). Benchmarks are never timed assertions in tests: this is where speed is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import statistics
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from dataflow.graph import parse_graph  # noqa: E402
+from dataflow.runtime import run_single  # noqa: E402
+from dataflow.supervisor import run_multi  # noqa: E402
+
+PINGPONG = """\
+name: pingpong
+clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
+record: false
+components:
+  ping: {{type: bench.loop_kit:Ping, inputs: {{back: {{from: pong/out, delay: 1}}}}}}
+  pong: {{type: bench.loop_kit:Pong, inputs: {{inp: ping/out}}}}
+"""
+
+PLANT_LOOP = """\
+name: loop
+clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
+record: false
+components:
+  setpoint: {{type: components.demo:Setpoint, process: plant}}
+  plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}, process: plant}}
+  controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}}}
+"""
+
+BURST = """\
+name: burst
+clock: {{period: 1ms, duration: {ticks}ms}}
+record: {{topics: ["*"], process: {rec_process}}}
+components:
+  burst: {{type: bench.loop_kit:Burst}}
+"""
+
+
+def _graph(text: str, **kw) -> object:
+    return parse_graph(text.format(**kw), file="bench", base_dir=ROOT)
+
+
+def loop_hz(text: str, ticks: int, multi: bool) -> float:
+    g = _graph(text, ticks=ticks)
+    r = (run_multi if multi else run_single)(g, progress=False)
+    assert r.status == "completed", r.error
+    return r.ticks / r.wall_s
+
+
+def recorder_rate(ticks: int, remote: bool) -> float:
+    with tempfile.TemporaryDirectory() as d:
+        g = _graph(BURST, ticks=ticks, rec_process="rec" if remote else "burst")
+        path = pathlib.Path(d) / "b.mcap"
+        r = (run_multi if remote else run_single)(g, record_path=path, progress=False)
+        assert r.status == "completed", r.error
+        from dataflow.log import log_info
+        n = log_info(path).messages
+        assert n == 8 * r.ticks, (n, r.ticks)   # lossless
+        return n / r.wall_s
+
+
+def recorder_writer_rate(n_msgs: int) -> float:
+    """The recorder component alone: its step writing pre-built samples (the writer path)."""
+    from dataflow.component import Inputs
+    from dataflow.record import Recorder
+    from dataflow.sample import Sample
+    from loop_kit import Count
+    with tempfile.TemporaryDirectory() as d:
+        rec = Recorder("recorder", Recorder.Params(path=pathlib.Path(d) / "w.mcap"))
+        topics = {f"burst/o{i}": Count for i in range(8)}
+        rec.run_info({"topics": topics, "metadata": {}})
+        rec.setup()
+        per_tick = [Sample(0, 0, Count(n=i)) for i in range(8)]
+        ticks = n_msgs // 8
+        t0 = time.perf_counter()
+        for k in range(ticks):
+            samples = [Sample(k, k, s.value) for s in per_tick]
+            rec.step(k, Inputs({t: [samples[i]] for i, t in enumerate(topics)}))
+        rec.teardown()
+        return ticks * 8 / (time.perf_counter() - t0)
+
+
+def med(xs):
+    return statistics.median(xs)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=None)
+    args = ap.parse_args(argv)
+    reps = args.repeats or (2 if args.quick else 3)
+    ticks_multi = 3000 if args.quick else 10000
+    ticks_single = 20000 if args.quick else 100000
+    from zenoh_raw import run_raw_roundtrip
+    raw, rt, lm, ls, lpm, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], []
+    for _ in range(reps):     # interleaved, so drift on this shared machine hits all alike
+        raw.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200)["raw_zenoh_roundtrip_us"])
+        hz = loop_hz(PINGPONG, ticks_multi, multi=True)
+        rt.append(1e6 / hz)
+        lpm.append(hz)
+        lm.append(loop_hz(PLANT_LOOP, ticks_multi, multi=True))
+        ls.append(loop_hz(PLANT_LOOP, ticks_single, multi=False))
+        rec_local.append(recorder_rate(ticks_single // 4, remote=False))
+        rec_remote.append(recorder_rate(ticks_multi, remote=True))
+        rec_writer.append(recorder_writer_rate(200_000 if not args.quick else 50_000))
+    res = {
+        "raw_zenoh_roundtrip_us": round(med(raw), 1),
+        "runtime_roundtrip_us": round(med(rt), 1),
+        "runtime_over_raw": round(med(rt) / med(raw), 3),
+        "loop_hz_multi": round(med(lm)),
+        "loop_hz_single": round(med(ls)),
+        "recorder_msgs_per_s": round(med(rec_local)),
+        "recorder_msgs_per_s_remote": round(med(rec_remote)),
+        "recorder_writer_msgs_per_s": round(med(rec_writer)),
+        "repeats": reps,
+        "machine": f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}",
+        "date": time.strftime("%Y-%m-%d"),
+    }
+    rows = [
+        ("raw_zenoh_roundtrip_us", "bare zenoh ping-pong, 2 processes", raw, "us"),
+        ("runtime_roundtrip_us", "ping/pong components, 2 worker processes", rt, "us"),
+        ("loop_hz_multi", "plant <-> PI controller, 2 workers + clock", lm, "Hz"),
+        ("loop_hz_single", "the same loop, --single-process", ls, "Hz"),
+        ("recorder_msgs_per_s", "8 topics/tick into the recorder, 1 process", rec_local, "msg/s"),
+        ("recorder_msgs_per_s_remote", "the same, recorder in its own process", rec_remote, "msg/s"),
+        ("recorder_writer_msgs_per_s", "the recorder's write path alone", rec_writer, "msg/s"),
+    ]
+    print(f"{'metric':<28} {'median':>12} {'min':>12} {'max':>12}  unit   what")
+    for key, what, xs, unit in rows:
+        print(f"{key:<28} {med(xs):>12.1f} {min(xs):>12.1f} {max(xs):>12.1f}  {unit:<6} {what}")
+    print(f"runtime / raw round trip: {res['runtime_over_raw']:.3f}")
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
