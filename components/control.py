@@ -169,6 +169,14 @@ def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
                       e_course=wrap_angle(course - psi_d))
 
 
+def errors_of(state, ref) -> PathErrors:
+    """:func:`path_errors` of a ``VehicleState``-like state (x, y, yaw, vx, vy) against a
+    ``Reference``-like desired point (x, y, psi, dpsi).  The estimator and the controllers both use
+    this, so z2 = e_y is the same number in both."""
+    return path_errors(state.x, state.y, state.yaw, state.vx, state.vy,
+                       ref.x, ref.y, ref.psi, ref.dpsi)
+
+
 # ----------------------------------------------------------------------------- flatness
 
 @dataclass(frozen=True)

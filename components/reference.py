@@ -20,14 +20,15 @@ from __future__ import annotations
 
 import math
 import pathlib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import savgol_filter
 
 from dataflow import Component, Message, Output
 
-__all__ = ["Reference", "ReferenceTrajectory", "rebuild_reference", "RecordedReference"]
+__all__ = ["Reference", "ReferenceTrajectory", "rebuild_reference", "reference_from_states",
+           "RecordedReference"]
 
 
 class Reference(Message):
@@ -149,3 +150,65 @@ def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: floa
         x_rec=opt(x_rec), y_rec=opt(y_rec), yaw_rec=opt(yaw_rec),
         torque_rec=opt(torque_rec), steer_rec=opt(steer_rec),
     )
+
+
+def reference_from_states(samples, *, origin: str = "recorded", deriv_window: int = 9
+                          ) -> ReferenceTrajectory:
+    """The reference rebuilt from recorded ``VehicleState`` samples (t in ns, as a log gives).
+
+    origin "recorded": start at the recording's first position and course (compare in its
+    frame); "zero": the paper's s_0 convention, x_d = y_d = psi_d = 0 at the start.
+    """
+    if len(samples) < 2:
+        raise ValueError(f"a recorded drive needs at least 2 samples, got {len(samples)}")
+    t = np.array([s.t for s in samples], dtype=float) * 1e-9
+    v = [s.value for s in samples]
+    col = lambda name: np.array([getattr(m, name) for m in v], dtype=float)  # noqa: E731
+    if origin == "recorded":
+        x0, y0 = v[0].x, v[0].y
+        psi0 = v[0].yaw + (math.atan2(v[0].vy, v[0].vx) if v[0].vx > 0.5 else 0.0)
+    elif origin == "zero":
+        x0 = y0 = psi0 = 0.0
+    else:
+        raise ValueError(f"origin must be 'recorded' or 'zero', got {origin!r}")
+    return rebuild_reference(
+        t, col("vx"), col("ay"), x0=x0, y0=y0, psi0=psi0, ax=col("ax"), vy=col("vy"),
+        r=col("yaw_rate"), x_rec=col("x"), y_rec=col("y"), yaw_rec=col("yaw"),
+        torque_rec=col("torque"), steer_rec=col("steer"), deriv_window=deriv_window)
+
+
+class RecordedReference(Component):
+    """Publishes the desired trajectory rebuilt from a recorded drive, by time (``target``).
+
+    The recorded topic holds ``VehicleState`` samples (the observer's or the vehicle's state of
+    the "actual drive"); the reference time is ``now - time_offset`` on the recording's clock.
+    Outside the recording the values are held and ``valid`` is False.
+    """
+
+    @dataclass(frozen=True)
+    class Params:
+        source: pathlib.Path  # MCAP log of the recorded drive (relative to the graph file)
+        topic: str = "vehicle/state"
+        time_offset: float = 0.0  # [s]
+        origin: str = "recorded"  # "recorded" | "zero" (see reference_from_states)
+        deriv_window: int = 9  # [samples] Savitzky-Golay window of the derivatives
+
+        def __post_init__(self):
+            if self.origin not in ("recorded", "zero"):
+                raise ValueError(f"origin must be 'recorded' or 'zero', got {self.origin!r}")
+
+    target = Output(Reference)
+
+    def setup(self) -> None:
+        from dataflow import read_topic
+
+        p = self.params
+        if not pathlib.Path(p.source).exists():
+            raise FileNotFoundError(f"{self.name}: recorded drive not found: {p.source}")
+        samples = read_topic(p.source, p.topic)
+        if not samples:
+            raise ValueError(f"{self.name}: no samples on topic {p.topic!r} in {p.source}")
+        self.traj = reference_from_states(samples, origin=p.origin, deriv_window=p.deriv_window)
+
+    def step(self, now, inputs):
+        return {"target": Reference(**self.traj.at(now * 1e-9 - self.params.time_offset))}

@@ -34,18 +34,26 @@ The model (every number is in :class:`VehicleParams`):
   In steady state this gives the quasi-static transfers (m ay h / track laterally, split between
   the axles by roll stiffness; m ax h / L longitudinally) plus the roll/pitch CoG shift terms.
   Unsprung masses are lumped into the body and the tires are rigid vertically (assumptions).
-* **Tires**: Dugoff with combined slip (see ``_dugoff``) at each wheel, road friction ``mu``.
-  The longitudinal slip is a *transient* slip with a relaxation length ``sigma_x`` and a carcass
-  damping ``tire_damping`` (Pacejka, Tire and Vehicle Dynamics, ch. 7-8)::
+* **Tires**: Dugoff with combined slip (see ``_dugoff``) at each wheel, road friction ``mu``;
+  the slip stiffnesses are proportional to the normal load (``cx``, ``cy`` at the static load of
+  the corner), so the axle cornering stiffness stays 2 cy under lateral load transfer and the
+  saturated force is mu Fz.  The longitudinal slip is a *transient* slip with a relaxation
+  length and a carcass damping ``tire_damping`` (Pacejka, Tire and Vehicle Dynamics, ch. 7-8)::
 
-      sigma_x dkappa/dt = (omega R - v_xw) - |v_xw| kappa,   kappa_tire = kappa + (d / Cx) sigma_x dkappa/dt
+      sigma(kappa) dkappa/dt = (omega R - v_xw) - |v_xw| kappa
+      sigma(kappa) = sigma_x / (1 + min(|kappa|, 1) / kappa_relax),   kappa in [-1, KAPPA_MAX]
+      kappa_tire = kappa + (tire_damping / cx) (omega R - v_xw - |v_xw| kappa)
 
-  Its steady state is the usual slip ratio (omega R - v_xw) / |v_xw|, but it has no division by
-  the speed: the plant is well behaved from rest, and the wheel-spin mode, which with the
-  instantaneous slip has an eigenvalue of -Cx R^2 / (Iw v) (-9000/s at 1 m/s: unusable with
-  explicit steps), becomes a damped mode of natural frequency sqrt(Cx R^2 / (Iw sigma_x))
-  (212 rad/s with the defaults) at every speed.  The slip angle uses tan(alpha) =
-  -v_yw / max(|v_xw|, v_min_slip) (lateral relaxation neglected).
+  Its steady state is the usual slip ratio (omega R - v_xw) / |v_xw| (drive > 0, locked = -1),
+  but there is no division by the speed: the plant is well behaved from rest, and the wheel-spin
+  mode, which with the instantaneous slip has the eigenvalue -Cx R^2 / (Iw v) (-9000/s at 1 m/s:
+  unusable with explicit steps), becomes a damped mode of natural frequency
+  sqrt(Cx R^2 / (Iw sigma_x)) (212 rad/s with the defaults) at every speed.  The relaxation
+  length shrinks with the slip (a sliding tread stores no more carcass deflection, as in
+  Pacejka's slope-dependent relaxation) so that a car braked to a stop with locked wheels rocks
+  back by 2-3 cm (the carcass spring releasing) instead of driving backwards on sigma_x of
+  stored "deflection".  The slip angle uses
+  tan(alpha) = -v_yw / max(|v_xw|, v_min_slip) (lateral relaxation neglected).
 * **Wheels**: ``Iw domega_i = T_drive_i - (T_brake_i + f_roll Fz_i R) tanh(omega_i / omega_eps) - R Fx_i``.
   The total torque input ``T`` [N.m] drives the front wheels (the 406 is front-wheel drive,
   open differential: half each) when positive, and brakes all four when negative, front/rear
@@ -58,11 +66,12 @@ The model (every number is in :class:`VehicleParams`):
   *applied* inputs and does not limit them.
 * **Integration**: classic fixed-step RK4 (:func:`vehicle_step`), ``substeps`` steps per call,
   inputs held.  With the relaxation-length tire the fastest modes are the wheel-tire mode
-  (|lambda| <= ~550/s up to 80 m/s) and the braked-locked wheel (T_brake / (Iw omega_eps) = 1200/s
-  at full brake), so RK4 is stable and accurate at the 1 ms sub-step of the SIL (|lambda| h <= 1.2,
-  the RK4 limit being 2.8); keep the sub-step <= 2 ms.  Everything is deterministic: no
-  adaptive step, no randomness, fixed summation order (pairwise left/right, so a mirrored
-  manoeuvre gives a mirrored result).
+  (a few hundred 1/s), the relaxation of a sliding tire (|v| (1 + 1 / kappa_relax) / sigma_x,
+  about 1150/s for a wheel locked at 30 m/s) and the braked wheel at rest (T_brake /
+  (Iw omega_eps) = 1200/s at full brake), so RK4 is stable at the 1 ms sub-step of the SIL
+  (|lambda| h <= ~1.2, the RK4 limit being 2.8); keep the sub-step <= 1-2 ms.  Everything is
+  deterministic: no adaptive step, no randomness, fixed summation order (pairwise left/right,
+  so a mirrored manoeuvre gives a mirrored result).
 
 The hot path is compiled with numba (``@njit(cache=True)``): states and params are float64
 arrays; :func:`params_array` packs a :class:`VehicleParams`.  Named indices: ``IX``, ``IY``, ...

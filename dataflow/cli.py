@@ -47,18 +47,26 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .runtime import default_log_path, run_single
     g = _load(args)
-    if args.no_record or g.record is None:
+    return _run_graph(g, args, single=args.single_process)
+
+
+def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
+    from .runtime import default_log_path, run_single
+    if getattr(args, "no_record", False) or g.record is None:
         path = None
     else:
         path = pathlib.Path(args.record) if args.record else default_log_path(g)
     argv = ["dataflow"] + sys.argv[1:]
-    if args.single_process:
+    if single:
         res = run_single(g, record_path=path, argv=argv)
     else:
         from .supervisor import run_multi
         res = run_multi(g, record_path=path, argv=argv)
+    return _report_run(g, res)
+
+
+def _report_run(g, res) -> int:
     where = f"log {res.log}" if res.log else "no log"
     over = f", {res.overruns} overrun(s), worst {res.worst_overrun_ms:.2f} ms" if g.clock.mode == "realtime" else ""
     if res.status == "completed":
@@ -71,6 +79,51 @@ def cmd_run(args: argparse.Namespace) -> int:
     if res.status == "interrupted":
         return 130 if "SIGINT" in (res.error or "") else 143
     return EXIT_FAILED
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import replay_graph
+    replace = [c.strip() for c in (args.replace or "").split(",") if c.strip()]
+    if not replace:
+        return _fail("--replace: name the components whose outputs come from the log (e.g. reference)")
+    g = replay_graph(args.log, through=args.through, replace=replace, start=args.start, end=args.end,
+                     topics=args.topics, remap=args.remap, sets=args.set, mode=args.mode, speed=args.speed)
+    return _run_graph(g, args, single=not args.multi_process)
+
+
+def cmd_rerun(args: argparse.Namespace) -> int:
+    from .graph import parse_graph
+    from .replay import graph_from_log
+    text, base, meta = graph_from_log(args.log)
+    g = parse_graph(text, file=f"{args.log} (recorded graph)", base_dir=base)
+    return _run_graph(g, args, single=not args.multi_process)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare_logs, parse_tolerances
+    diffs = compare_logs(args.a, args.b, signals=args.signals, tolerances=parse_tolerances(args.tol))
+    if not diffs:
+        return _fail(f"no signal matches {' '.join(args.signals or ['*'])} in {args.a} or {args.b}")
+    w = max(len(d.signal) for d in diffs)
+    print(f"{'signal':<{w}}  {'n':>7}  {'max |diff|':>11}  {'rms':>11}  {'tol':>8}  first divergence")
+    for d in diffs:
+        first = "-" if d.first_divergence_s is None else f"t = {d.first_divergence_s:.3f} s"
+        note = f"  ({d.note})" if d.note else ""
+        print(f"{d.signal:<{w}}  {d.n:>7}  {d.max_abs:>11.4g}  {d.rms:>11.4g}  {d.tolerance:>8.2g}  {first}{note}")
+    bad = [d for d in diffs if not d.ok]
+    print(f"{len(diffs) - len(bad)} of {len(diffs)} signals within tolerance"
+          + (f"; first to part: {min(bad, key=lambda d: d.first_divergence_s or 0).signal}" if bad else ""))
+    if args.json:
+        print(json.dumps([d.to_dict() for d in diffs]))
+    return EXIT_OK if not bad else EXIT_FAILED
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from .recover import recover
+    r = recover(args.broken, args.out)
+    where = f"stopped at byte {r.stopped_at}: {r.reason}" if r.stopped_at is not None else r.reason
+    print(f"recovered {r.kept} messages on {r.channels} channel(s) into {args.out} ({where})")
+    return EXIT_OK
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -132,6 +185,42 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check a graph without running it")
     graph_args(p)
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("replay", help="replay a log through live components (a graph rewrite)")
+    p.add_argument("log")
+    p.add_argument("--through", metavar="GRAPH", help="the graph to run (default: the one recorded in LOG)")
+    p.add_argument("--replace", metavar="C1,C2", help="components whose outputs come from the log")
+    p.add_argument("--record", metavar="PATH")
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--mode", choices=["sim", "realtime"])
+    p.add_argument("--speed", type=float)
+    p.add_argument("--start", help="first time to replay (log time, e.g. 12.5s)")
+    p.add_argument("--end", help="last time to replay (log time)")
+    p.add_argument("--topics", nargs="+", metavar="PATTERN", help="replay only these topics")
+    p.add_argument("--remap", nargs="+", metavar="FROM=TO", help="log topic FROM feeds graph topic TO")
+    p.add_argument("--set", action="append", metavar="C.P=V")
+    p.add_argument("--multi-process", action="store_true", help="one process per placement group")
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("rerun", help="run again exactly what a log was recorded from")
+    p.add_argument("log")
+    p.add_argument("--record", metavar="PATH")
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--multi-process", action="store_true")
+    p.set_defaults(func=cmd_rerun)
+
+    p = sub.add_parser("compare", help="compare two logs signal by signal")
+    p.add_argument("a")
+    p.add_argument("b")
+    p.add_argument("--signals", nargs="+", metavar="PATTERN", help="topic or topic.field patterns")
+    p.add_argument("--tol", nargs="+", metavar="SIGNAL=VALUE", help="absolute tolerance per signal pattern")
+    p.add_argument("--json", action="store_true", help="last line: a JSON list, one object per signal")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("recover", help="rebuild a valid log from a damaged one")
+    p.add_argument("broken")
+    p.add_argument("out")
+    p.set_defaults(func=cmd_recover)
 
     p = sub.add_parser("info", help="describe a recorded log")
     p.add_argument("log")

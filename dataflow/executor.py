@@ -96,8 +96,9 @@ class Node:
     """A component with its input buffers and output ports, as the executor runs it."""
 
     def __init__(self, comp: Component, period: int, inputs: list[InBuffer], n_ticks: int,
-                 tick_ns: int):
+                 tick_ns: int, start_ns: int = 0):
         self.comp = comp
+        self.start_ns = start_ns
         self.name = comp.name
         self.period = period
         self.tick_ns = tick_ns
@@ -126,7 +127,7 @@ class Node:
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance."""
         k = self.next_tick
-        now = k * self.tick_ns
+        now = self.start_ns + k * self.tick_ns
         values: dict[str, Any] = {}
         new = []
         for b in self.inputs:

@@ -27,7 +27,7 @@ __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "Rec
 RECORDER = "recorder"
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host"}
-_CLOCK_KEYS = {"period", "duration", "mode", "speed", "window"}
+_CLOCK_KEYS = {"period", "duration", "mode", "speed", "window", "start"}
 _RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size"}
 _COMP_KEYS = {"type", "params", "inputs", "period", "process", "host", "description"}
 _INPUT_KEYS = {"from", "delay", "policy", "tolerance"}
@@ -49,6 +49,7 @@ class ClockSpec:
     mode: str = "sim"            # sim | realtime
     speed: float = 1.0
     window: int = 256            # sim mode: how many ticks a process may run ahead of the slowest
+    start_ns: int = 0            # simulation time of tick 0 (a replay starts at the log's time base)
 
     @property
     def n_ticks(self) -> int:
@@ -81,6 +82,8 @@ class ComponentSpec:
     process: str
     host: str | None
     seed: int
+    outputs: dict = dataclasses.field(default_factory=dict)   # port -> Output (class's, or per params)
+    input_ports: dict = dataclasses.field(default_factory=dict)  # port -> Input
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +109,7 @@ class Graph:
 
     @property
     def topics(self) -> dict[str, type]:
-        return {f"{c.name}/{p}": o.type for c in self.components.values() for p, o in c.cls.outputs_spec.items()
+        return {f"{c.name}/{p}": o.type for c in self.components.values() for p, o in c.outputs.items()
                 if c.name != RECORDER}
 
     def processes(self) -> dict[str, list[str]]:
@@ -317,7 +320,8 @@ def _clock(raw: Any, ctx: _Ctx) -> ClockSpec:
     window = raw.get("window", 256)
     if isinstance(window, bool) or not isinstance(window, int) or window < 1:
         raise ctx.err(("clock", "window"), f"expected a positive integer, got {window!r}")
-    return ClockSpec(period, duration, mode, float(speed), window)
+    start = _duration(raw.get("start", 0), ("clock", "start"), ctx, positive=False)
+    return ClockSpec(period, duration, mode, float(speed), window, start)
 
 
 def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
@@ -406,6 +410,13 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
         keypath = tuple(exc.key.replace("[", ".").replace("]", "").split(".")) if exc.key else ()
         keypath = tuple(int(k) if k.isdigit() else k for k in keypath if k != "")
         raise ctx.err(path + ("params",) + keypath, exc.message) from None
+    declared, outputs = cls.inputs_spec, cls.outputs_spec
+    ports_for = getattr(cls, "ports_for", None)
+    if ports_for is not None:   # ports that depend on params (the replay player)
+        try:
+            declared, outputs = ports_for(params)
+        except (ValueError, OSError) as exc:
+            raise ctx.err(path + ("params",), str(exc)) from None
     period = 1
     if "period" in raw:
         pns = _duration(raw["period"], path + ("period",), ctx)
@@ -423,7 +434,6 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
     if not isinstance(inputs_raw, dict):
         raise ctx.err(path + ("inputs",), "expected a mapping port: producer/port")
     edges = []
-    declared = cls.inputs_spec
     for port, e in inputs_raw.items():
         ipath = path + ("inputs", port)
         if port not in declared:
@@ -433,7 +443,7 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
         if port not in inputs_raw:
             raise ctx.err(path + ("inputs",), f"input {port!r} is not connected")
     return ComponentSpec(name, raw["type"], cls, params, raw_params, tuple(edges), period, process, host,
-                         derive_seed(seed, name))
+                         derive_seed(seed, name), dict(outputs), dict(declared))
 
 
 def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
@@ -468,12 +478,12 @@ def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
             if src is None:
                 raise ctx.err(ipath + ("from",) if (ipath + ("from",)) in ctx.lines else ipath,
                               f"no component {e.src!r} (components: {', '.join(specs)})")
-            out = src.cls.outputs_spec.get(e.src_port)
+            out = src.outputs.get(e.src_port)
             if out is None:
                 raise ctx.err(ipath + ("from",) if (ipath + ("from",)) in ctx.lines else ipath,
                               f"{e.src} ({src.cls.__name__}) has no output {e.src_port!r} "
-                              f"(outputs: {', '.join(src.cls.outputs_spec) or 'none'})")
-            want = c.cls.inputs_spec[e.port].type
+                              f"(outputs: {', '.join(src.outputs) or 'none'})")
+            want = c.input_ports[e.port].type
             if want is not None and out.type is not want:
                 raise ctx.err(ipath, f"type mismatch: {e.topic} carries {out.type.schema_name}, "
                               f"{c.name}.{e.port} expects {want.schema_name}")
@@ -482,7 +492,7 @@ def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
 def _recorder_spec(raw: dict, rec: RecordSpec, specs: dict[str, ComponentSpec], clock: ClockSpec,
                    seed: int, ctx: _Ctx) -> ComponentSpec:
     from .record import Recorder
-    topics = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.cls.outputs_spec)
+    topics = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.outputs)
     for pat in rec.topics:
         if not any(fnmatch.fnmatchcase(t, pat) for t in topics):
             raise ctx.err(("record", "topics"), f"pattern {pat!r} matches no topic (topics: {', '.join(topics)})")
@@ -494,8 +504,9 @@ def _recorder_spec(raw: dict, rec: RecordSpec, specs: dict[str, ComponentSpec], 
     if not isinstance(process, str) or not re.match(r"^[A-Za-z0-9_.-]+$", process):
         raise ctx.err(("record", "process"), f"expected a process name, got {process!r}")
     host = raw.get("host")
+    ports = {t: Input(None, "fifo") for t in chosen}
     return ComponentSpec(RECORDER, "dataflow.record:Recorder", Recorder, params, {}, edges, 1, process,
-                         host, derive_seed(seed, RECORDER))
+                         host, derive_seed(seed, RECORDER), {}, ports)
 
 
 def _topo_order(specs: dict[str, ComponentSpec], ctx: _Ctx) -> list[str]:

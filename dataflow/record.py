@@ -61,13 +61,16 @@ class Recorder(Component):
             raise ValueError("recorder: no output path")
         path = pathlib.Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(path, "wb")
+        # unbuffered: each chunk reaches the file when the writer finishes it, so a killed
+        # process loses at most the chunk being built (see `dataflow recover`)
+        self._file = open(path, "wb", buffering=0)
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
         w = Writer(self._file, chunk_size=self.params.chunk_size, compression=comp[self.params.compression])
         w.start(profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip())
         self.writer = w
         schemas: dict[str, int] = {}
-        topics: dict[str, type[Message]] = dict(self.info.get("topics", {}))
+        topics: dict[str, type[Message]] = {t: m for t, m in self.info.get("topics", {}).items()
+                                            if t in self.inputs_spec}
         if self.info.get("mode") == "realtime":
             topics[OVERRUN_TOPIC] = Overrun
         for topic in sorted(topics):

@@ -119,12 +119,14 @@ def build_nodes(graph: Graph, names: list[str] | None = None, *, record_path: pa
         if spec.name == RECORDER:
             params = dataclasses.replace(params, path=record_path)
         comp = spec.cls(spec.name, params, period_ns=graph.clock.period_ns * spec.period, seed=spec.seed)
+        comp.outputs_spec = spec.outputs
+        comp.inputs_spec = spec.input_ports
         bufs = [InBuffer(e.port, e.topic, e.policy, delay=e.delay,
                          src_period=graph.components[e.src].period, tolerance=e.tolerance_ns)
                 for e in spec.inputs]
         if info is not None:
             comp.run_info(info)
-        nodes.append(Node(comp, spec.period, bufs, n_ticks, graph.clock.period_ns))
+        nodes.append(Node(comp, spec.period, bufs, n_ticks, graph.clock.period_ns, graph.clock.start_ns))
     return nodes
 
 
@@ -224,7 +226,7 @@ def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id:
                 if clock.realtime:
                     for k, late in clock.completed(p):
                         if recorder is not None:
-                            recorder.run_event("overrun", {"tick": k, "late_ns": late, "t": k * clk.period_ns,
+                            recorder.run_event("overrun", {"tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
                                                            "seq": clock.overruns.count - 1})
                 if p != last_progress:
                     last_progress = p

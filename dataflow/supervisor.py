@@ -192,7 +192,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         prog.update(low + 1, clock.overruns.count)
                         for k, late in clock.completed(low):
                             event_pub.put(json.dumps({"kind": "overrun", "data": {
-                                "tick": k, "late_ns": late, "t": k * clk.period_ns,
+                                "tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
                                 "seq": clock.overruns.count - 1}}).encode())
                     h = clock.horizon(low)
                     if h > published and (h - published >= quarter or clock.realtime or h >= n - 1

@@ -1,0 +1,297 @@
+"""Controllers as components: model-free (iP + iPD), PID and flatness-based.
+
+All three read the measured state (``measured``: ``VehicleState``) and the desired trajectory
+(``desired``: ``Reference``), publish ``command`` (``Command``: torque [N.m], road-wheel angle
+[rad]) and a ``tracking`` diagnostics message.  The math is in :mod:`components.control`.
+
+Units inside the model-free and PID controllers: torque u1 in kN.m, road-wheel angle u2 in
+degrees (the paper's alpha 1.5 / 1.95 and PID gains stay meaningful: the plant's gains are about
+2.1 m/s^2 per kN.m and 1.1 m/s^2 per degree); converted to N.m and rad at the output.
+Controlled outputs: z1 = V_x, z2 = e_y (lateral deviation in the path frame, desired 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from dataflow import Component, Input, Message, Output
+
+from .control import (
+    MFC_LATERAL,
+    MFC_LONGITUDINAL,
+    PID,
+    PID_RETUNED_LATERAL,
+    PID_RETUNED_LONGITUDINAL,
+    BicycleParams,
+    FlatnessGains,
+    errors_of,
+    flat_outputs,
+    flatness_control,
+    ip_control,
+    ipd_control,
+    saturate,
+    to_command_units,
+    DEG_PER_RAD,
+    NM_PER_KNM,
+)
+from .estimator import FEstimate
+from .msgs import Command, VehicleState
+from .reference import Reference
+
+__all__ = ["Tracking", "ModelFreeController", "PIDController", "FlatnessController",
+           "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral", "FlatVehicle",
+           "FlatPoles", "Limits"]
+
+
+class Tracking(Message):
+    """Tracking errors and controller internals at one tick."""
+
+    e_y: float = 0.0  # [m] lateral deviation in the path frame (+ left of the path)
+    de_y: float = 0.0  # [m/s]
+    e_long: float = 0.0  # [m] along-path deviation (+ ahead)
+    e_psi: float = 0.0  # [rad] yaw - psi_d
+    e_course: float = 0.0  # [rad] course - psi_d
+    e_v: float = 0.0  # [m/s] V_x - V_x,d
+    e_z2: float = 0.0  # [kg.m^2/s] flatness: z2 - z2_ref (0 for the others)
+    u1: float = 0.0  # [kN.m] torque before saturation (flatness: also kN.m)
+    u2: float = 0.0  # [deg] road-wheel angle before saturation
+    f1: float = 0.0  # [m/s^2] F1 used (model-free only)
+    f2: float = 0.0  # [m/s^2] F2 used (model-free only)
+    saturated: bool = False
+
+
+# ----------------------------------------------------------------------------- param groups
+
+@dataclass(frozen=True)
+class Limits:
+    """Output saturation in controller units (defaults: the plant's actuator ranges)."""
+
+    torque_min: float = -8.0  # [kN.m]
+    torque_max: float = 4.0  # [kN.m]
+    steer_max: float = 34.0  # [deg] road-wheel (0.6 rad)
+
+    def __post_init__(self):
+        if not self.torque_min < self.torque_max or self.steer_max <= 0:
+            raise ValueError("need torque_min < torque_max and steer_max > 0")
+
+
+@dataclass(frozen=True)
+class MFCLongitudinal:
+    """iP on V_x (paper Table 'Model-Free Control parameters'); alpha [m/s^2 per kN.m]."""
+
+    alpha: float = MFC_LONGITUDINAL["alpha"]
+    kp: float = MFC_LONGITUDINAL["kp"]  # [1/s]
+
+
+@dataclass(frozen=True)
+class MFCLateral:
+    """iPD on e_y; alpha [m/s^2 per deg]; s^2 + kd s + kp (paper: wn 1.38 rad/s, zeta 0.18)."""
+
+    alpha: float = MFC_LATERAL["alpha"]
+    kp: float = MFC_LATERAL["kp"]  # [1/s^2]
+    kd: float = MFC_LATERAL["kd"]  # [1/s]
+
+
+def _check_alpha(name: str, got: float, want: float) -> None:
+    if not math.isclose(got, want, rel_tol=1e-12, abs_tol=0.0):
+        raise ValueError(f"F estimator runs with {name} = {got}, the controller with {want}: "
+                         "the estimator's alphas must be the controller's")
+
+
+class _Tracker(Component):
+    """Shared ports and helpers."""
+
+    measured = Input(VehicleState, doc="observed vehicle state")
+    desired = Input(Reference, doc="desired trajectory")
+    command = Output(Command)
+    tracking = Output(Tracking)
+
+    def _out(self, u1, u2, lim, err, m, d, **diag):
+        t = saturate(u1, lim.torque_min, lim.torque_max)
+        s = saturate(u2, -lim.steer_max, lim.steer_max)
+        torque, steer = to_command_units(t, s)
+        return {
+            "command": Command(torque=torque, steer=steer),
+            "tracking": Tracking(e_y=err.e_y, de_y=err.de_y, e_long=err.e_long, e_psi=err.e_psi,
+                                 e_course=err.e_course, e_v=m.vx - d.v, u1=u1, u2=u2,
+                                 saturated=(t != u1 or s != u2), **diag),
+        }
+
+
+class ModelFreeController(_Tracker):
+    """Model-free control (paper eqs. 'MFC_Control_1' and 'MFC_Control_2'):
+
+        u1 = -(F1 - dV_x,d + Kp1 e1) / alpha1,        e1 = V_x - V_x,d          [kN.m]
+        u2 = -(F2 - ddz2_d + Kp2 e2 + Kd2 de2) / alpha2, e2 = e_y (z2_d = 0)     [deg]
+
+    F1, F2 come from :class:`components.estimator.AlgebraicEstimator` (input ``f``, same tick);
+    until its windows are full, F = 0.  de2 is the kinematic rate of e_y from measured velocities.
+    """
+
+    @dataclass(frozen=True)
+    class Params:
+        longitudinal: MFCLongitudinal = field(default_factory=MFCLongitudinal)
+        lateral: MFCLateral = field(default_factory=MFCLateral)
+        limits: Limits = field(default_factory=Limits)
+
+    f = Input(FEstimate, doc="F1, F2 from the algebraic estimator (no delay)")
+
+    def step(self, now, inputs):
+        if inputs.measured is None or inputs.desired is None:
+            return None
+        p = self.params
+        m, d = inputs.measured.value, inputs.desired.value
+        f1 = f2 = 0.0
+        if inputs.f is not None:
+            fe = inputs.f.value
+            _check_alpha("alpha_long", fe.alpha1, p.longitudinal.alpha)
+            _check_alpha("alpha_lat", fe.alpha2, p.lateral.alpha)
+            f1 = fe.f1 if fe.valid1 else 0.0
+            f2 = fe.f2 if fe.valid2 else 0.0
+        err = errors_of(m, d)
+        lo, la = p.longitudinal, p.lateral
+        u1 = ip_control(f1, d.dv, m.vx - d.v, lo.alpha, lo.kp)
+        u2 = ipd_control(f2, 0.0, err.e_y, err.de_y, la.alpha, la.kp, la.kd)
+        return self._out(u1, u2, p.limits, err, m, d, f1=f1, f2=f2)
+
+
+@dataclass(frozen=True)
+class PIDLongitudinal:
+    """Speed PID [kN.m per m/s ...]; defaults = the paper's (stable), filtered derivative."""
+
+    kp: float = PID_RETUNED_LONGITUDINAL["kp"]
+    ki: float = PID_RETUNED_LONGITUDINAL["ki"]
+    kd: float = PID_RETUNED_LONGITUDINAL["kd"]
+    tf: float = 0.05  # [s] derivative filter
+    antiwindup: Literal["clamp", "backcalc", "none"] = "clamp"
+
+
+@dataclass(frozen=True)
+class PIDLateral:
+    """Lateral-deviation PID [deg per m ...] on e = -e_y.
+
+    Defaults: the retuned baseline (Kp 2.336, Ki 0.539, Kd 2.072: poles wn 1.4 rad/s, zeta 0.7
+    and -0.3 rad/s on e'' = b u with b = 1.09 per degree; stable on the linear bicycle 10-30 m/s;
+    see ``components.control.PID_RETUNED_LATERAL``).  The paper's gains (kp 0.95, ki 46,
+    kd 0.36) are accepted and diverge (b Kp Kd < Ki).
+    """
+
+    kp: float = PID_RETUNED_LATERAL["kp"]
+    ki: float = PID_RETUNED_LATERAL["ki"]
+    kd: float = PID_RETUNED_LATERAL["kd"]
+    tf: float = 0.05  # [s]
+    antiwindup: Literal["clamp", "backcalc", "none"] = "clamp"
+    derivative: Literal["difference", "kinematic"] = "difference"
+
+
+class PIDController(_Tracker):
+    """PID controllers of the paper's appendix (eq. 'PID_controllers'):
+
+        u1 = Kp e_V + Kd de_V + Ki int e_V,  e_V = V_x,d - V_x       [kN.m]
+        u2 = Kp e + Kd de + Ki int e,        e = -e_y (target 0)     [deg]
+
+    with a first-order filter on the derivative and anti-windup at the output limits.
+    """
+
+    @dataclass(frozen=True)
+    class Params:
+        longitudinal: PIDLongitudinal = field(default_factory=PIDLongitudinal)
+        lateral: PIDLateral = field(default_factory=PIDLateral)
+        limits: Limits = field(default_factory=Limits)
+
+    def reset(self) -> None:
+        p = self.params
+        ts = self.period_ns * 1e-9
+        lo, la, lim = p.longitudinal, p.lateral, p.limits
+        self.pid_v = PID(lo.kp, lo.ki, lo.kd, ts, tf=lo.tf, u_min=lim.torque_min,
+                         u_max=lim.torque_max, antiwindup=lo.antiwindup)
+        self.pid_y = PID(la.kp, la.ki, la.kd, ts, tf=la.tf, u_min=-lim.steer_max,
+                         u_max=lim.steer_max, antiwindup=la.antiwindup)
+
+    def step(self, now, inputs):
+        if inputs.measured is None or inputs.desired is None:
+            return None
+        m, d = inputs.measured.value, inputs.desired.value
+        err = errors_of(m, d)
+        self.pid_v.step(d.v - m.vx)
+        de = -err.de_y if self.params.lateral.derivative == "kinematic" else None
+        self.pid_y.step(-err.e_y, de)
+        return self._out(self.pid_v.u_unsat, self.pid_y.u_unsat, self.params.limits, err, m, d)
+
+
+@dataclass(frozen=True)
+class FlatVehicle:
+    """Nominal bicycle of the flatness controller (SI; see control.BicycleParams)."""
+
+    m: float = 1600.0  # [kg]
+    lf: float = 1.10  # [m]
+    lr: float = 1.60  # [m]
+    iz: float = 2900.0  # [kg.m^2]
+    cf: float = 1.0e5  # [N/rad] front axle
+    cr: float = 1.0e5  # [N/rad] rear axle
+    r_wheel: float = 0.30  # [m]
+
+
+@dataclass(frozen=True)
+class FlatPoles:
+    """Error dynamics: double pole at -longitudinal (z1 with integral), triple pole at -lateral
+    (z2 with integral) [rad/s].  Defaults 2 and 4 rad/s (k = 4, 4 and 12, 48, 64)."""
+
+    longitudinal: float = 2.0
+    lateral: float = 4.0
+
+    def __post_init__(self):
+        if self.longitudinal <= 0 or self.lateral <= 0:
+            raise ValueError("poles must be positive rates [rad/s]")
+
+
+class FlatnessController(_Tracker):
+    """Flatness-based control on the nominal 3-DoF bicycle with linear tires (appendix):
+    flat outputs z1 = V_x, z2 = m L_f V_y - I_z r tracked against the recorded drive's
+    (V_x, V_y, r) carried by the reference; [T; delta] = Delta^-1 (v - Phi) (exact inversion,
+    the C_f delta^2 term folded into the torque).  As in the paper, no position feedback: the
+    lateral deviation is not a controlled output of this controller.
+    """
+
+    @dataclass(frozen=True)
+    class Params:
+        vehicle: FlatVehicle = field(default_factory=FlatVehicle)
+        poles: FlatPoles = field(default_factory=FlatPoles)
+        limits: Limits = field(default_factory=Limits)
+        v_min: float = 1.0  # [m/s] speed floor in the model's divisions
+
+    def setup(self) -> None:
+        p = self.params
+        v = p.vehicle
+        self.bp = BicycleParams(m=v.m, lf=v.lf, lr=v.lr, iz=v.iz, cf=v.cf, cr=v.cr,
+                                r_wheel=v.r_wheel)
+        self.gains = FlatnessGains.from_poles(p.poles.longitudinal, p.poles.lateral)
+        self.ts = self.period_ns * 1e-9
+
+    def reset(self) -> None:
+        self.int_e1 = 0.0
+        self.int_e2 = 0.0
+
+    def step(self, now, inputs):
+        if inputs.measured is None or inputs.desired is None:
+            return None
+        p, bp = self.params, self.bp
+        m, d = inputs.measured.value, inputs.desired.value
+        vx = max(m.vx, p.v_min)
+        z2_ref = bp.m * bp.lf * d.vy - bp.iz * d.r
+        dz2_ref = bp.m * bp.lf * d.dvy - bp.iz * d.dr
+        ddz2_ref = bp.m * bp.lf * d.ddvy - bp.iz * d.ddr
+        torque, delta = flatness_control(vx, m.vy, m.yaw_rate, d.v, d.dv, z2_ref, dz2_ref,
+                                         ddz2_ref, self.int_e1, self.int_e2, self.gains, bp)
+        _, z2, _ = flat_outputs(vx, m.vy, m.yaw_rate, bp)
+        e1, e2 = m.vx - d.v, z2 - z2_ref
+        u1, u2 = torque / NM_PER_KNM, delta * DEG_PER_RAD
+        lim = p.limits
+        sat = not (lim.torque_min <= u1 <= lim.torque_max and abs(u2) <= lim.steer_max)
+        if not sat:  # conditional integration (anti-windup)
+            self.int_e1 += self.ts * e1
+            self.int_e2 += self.ts * e2
+        err = errors_of(m, d)
+        return self._out(u1, u2, lim, err, m, d, e_z2=e2)

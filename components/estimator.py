@@ -1,0 +1,116 @@
+"""The algebraic estimator of F1 (longitudinal, nu = 1) and F2 (lateral, nu = 2) as a component.
+
+Ultra-local models (paper eqs. 'MFC_LLVC2_1' and 'MFC_LLVC2_2'), in the controllers' units:
+
+    dz1  = F1 + alpha1 u1,   z1 = V_x [m/s],  u1 = wheel torque [kN.m]
+    ddz2 = F2 + alpha2 u2,   z2 = e_y [m],    u2 = road-wheel angle [deg]
+
+The math is :class:`components.estimation.RecursiveFEstimator` (exact for zero-order-held inputs;
+window tau -> N = round(tau / Ts) samples).  Per tick k the estimator takes z_k from the measured
+state and the desired reference (e_y is computed exactly as the controller does, with
+:func:`components.control.errors_of`), and the input held over [t_{k-1}, t_k]:
+
+- ``input_source: command`` (default): the controller's command that arrives here over a delay-1
+  edge, delayed by ``input_delay`` more ticks when the plant applies commands later than the
+  tick after they were computed (a plant fed over a delay-1 edge that integrates over its own tick
+  applies u_{k-1} over [t_k, t_{k+1}]: then ``input_delay: 1``);
+- ``input_source: measured``: the applied actuator values that the state reports (``torque``,
+  ``steer`` fields of ``VehicleState``: after the plant's clipping and rate limits).
+
+The alphas must be the controller's (the controller checks and fails on a mismatch).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+from dataflow import Component, Input, Message, Output
+
+from .control import errors_of, from_command_units
+from .estimation import RecursiveFEstimator
+from .msgs import Command, VehicleState
+from .reference import Reference
+
+__all__ = ["FEstimate", "AlgebraicEstimator"]
+
+
+class FEstimate(Message):
+    """Estimates of F for both ultra-local models, with what they were computed from."""
+
+    f1: float = 0.0  # [m/s^2] F1 of dz1 = F1 + alpha1 u1 (u1 in kN.m)
+    f2: float = 0.0  # [m/s^2] F2 of ddz2 = F2 + alpha2 u2 (u2 in deg)
+    z1: float = 0.0  # [m/s] V_x used
+    z2: float = 0.0  # [m] e_y used
+    u1: float = 0.0  # [kN.m] input held over the last interval
+    u2: float = 0.0  # [deg] input held over the last interval
+    alpha1: float = 0.0  # [m/s^2 per kN.m]
+    alpha2: float = 0.0  # [m/s^2 per deg]
+    valid1: bool = False  # window full (N1 + 1 samples)
+    valid2: bool = False
+
+
+class AlgebraicEstimator(Component):
+    """F1 and F2 by the algebraic estimators of the paper (signs of the control notes)."""
+
+    @dataclass(frozen=True)
+    class Params:
+        tau_long: float = 0.1  # [s] window of the nu = 1 estimator (the speed loop tolerates 0.25)
+        tau_lat: float = 0.025  # [s] window of the nu = 2 estimator (noise gain vs lag: notes)
+        alpha_long: float = 1.5  # [m/s^2 per kN.m] must equal the controller's
+        alpha_lat: float = 1.95  # [m/s^2 per deg] must equal the controller's
+        input_source: Literal["command", "measured"] = "command"
+        input_delay: int = 0  # [ticks] extra delay of the command (input_source: command)
+        rebase_every: int = 64  # [steps] re-basing of the held-input integrals
+
+        def __post_init__(self):
+            if self.tau_long <= 0 or self.tau_lat <= 0:
+                raise ValueError("tau_long and tau_lat must be positive [s]")
+            if self.alpha_long == 0 or self.alpha_lat == 0:
+                raise ValueError("alphas must be non-zero")
+            if self.input_delay < 0:
+                raise ValueError("input_delay must be >= 0")
+
+    measured = Input(VehicleState, doc="observed vehicle state")
+    desired = Input(Reference, doc="desired trajectory (for z2 = e_y)")
+    command = Input(Command, doc="the controller's command, over a delay-1 edge")
+    f = Output(FEstimate)
+
+    def setup(self) -> None:
+        p = self.params
+        self.ts = self.period_ns * 1e-9
+        # fail early on a window shorter than the polynomial order
+        RecursiveFEstimator(1, self.ts, p.tau_long, p.alpha_long)
+        RecursiveFEstimator(2, self.ts, p.tau_lat, p.alpha_lat)
+
+    def reset(self) -> None:
+        p = self.params
+        self.est1 = RecursiveFEstimator(1, self.ts, p.tau_long, p.alpha_long, p.rebase_every)
+        self.est2 = RecursiveFEstimator(2, self.ts, p.tau_lat, p.alpha_lat, p.rebase_every)
+        self._cmds: deque = deque([(0.0, 0.0)] * p.input_delay, maxlen=p.input_delay + 1)
+
+    def _held_input(self, inputs) -> tuple[float, float]:
+        """(u1 [kN.m], u2 [deg]) held over the last interval."""
+        if self.params.input_source == "measured":
+            m = inputs.measured.value
+            return from_command_units(m.torque, m.steer)
+        c = inputs.command
+        u = from_command_units(c.value.torque, c.value.steer) if c is not None else (0.0, 0.0)
+        self._cmds.append(u)
+        return self._cmds[0]
+
+    def step(self, now, inputs):
+        if inputs.measured is None or inputs.desired is None:
+            return None
+        m = inputs.measured.value
+        err = errors_of(m, inputs.desired.value)
+        u1, u2 = self._held_input(inputs)
+        z1, z2 = m.vx, err.e_y
+        f1 = self.est1.update(z1, u1)
+        f2 = self.est2.update(z2, u2)
+        p = self.params
+        return {"f": FEstimate(
+            f1=0.0 if f1 is None else f1, f2=0.0 if f2 is None else f2, z1=z1, z2=z2,
+            u1=u1, u2=u2, alpha1=p.alpha_long, alpha2=p.alpha_lat,
+            valid1=f1 is not None, valid2=f2 is not None)}

@@ -1,0 +1,129 @@
+"""pro-SiVIC's observer sensor: the vehicle state as measured, with optional imperfections.
+
+    observer:
+      type: components.observer:Observer
+      params: {noise: {position: 0.01, rate: 0.001}, bias: {angle: 0.002}, dropout: 0.01, latency: 2}
+      inputs: {truth: vehicle/state}
+
+Everything is off by default, and then the observer is the identity: it republishes the truth
+sample it holds, bit for bit, stamped with the truth's time.  Otherwise, each tick:
+
+1. the held truth sample is measured: for each group of :data:`components.msgs.NOISE_GROUPS`
+   (position [m], angle [rad], speed [m/s], rate [rad/s], accel [m/s^2]) every field of the
+   group gets ``bias + std * N(0, 1)``, independent per field and per tick (derived fields such as
+   ``speed`` or ``course`` are not recomputed from noisy parts); forces, slips, actuator values
+   and mu pass untouched;
+2. the measurement joins a delay line of ``latency`` ticks: what is published at tick k is the
+   measurement taken at tick k - latency, as ``Sample(t = its truth time, ...)`` (nothing during
+   the first ``latency`` ticks);
+3. a published sample is dropped (nothing this tick) with probability ``dropout``.
+
+Random numbers come from two numpy Generators (noise, dropouts) seeded once in ``reset`` from
+the runtime's ``self.seed`` and the ``seed`` param, so a run is reproducible and the noise
+sequence does not change when dropouts are switched on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from dataflow import Component, Input, Output, Sample
+
+from .msgs import NOISE_GROUPS, VehicleState
+
+__all__ = ["Observer", "Groups"]
+
+assert set(VehicleState.field_types) == {"float64"}
+_HEADER = VehicleState().to_bytes()[:4]
+_INDEX = {n: i for i, n in enumerate(VehicleState.fields)}
+
+
+@dataclass(frozen=True)
+class Groups:
+    """One value per measurement group (see :data:`components.msgs.NOISE_GROUPS`)."""
+
+    position: float = 0.0   # [m]
+    angle: float = 0.0      # [rad]
+    speed: float = 0.0      # [m/s]
+    rate: float = 0.0       # [rad/s]
+    accel: float = 0.0      # [m/s^2]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                raise ValueError(f"{f.name} must be finite")
+
+
+class Observer(Component):
+    """The observer sensor (see the module docstring)."""
+
+    @dataclass(frozen=True)
+    class Params:
+        noise: Groups = field(default_factory=Groups)   # Gaussian noise std per group
+        bias: Groups = field(default_factory=Groups)    # constant bias per group
+        dropout: float = 0.0     # [-] probability that a tick's sample is not published
+        latency: int = 0         # [ticks] publish the measurement of this many ticks ago
+        seed: int = 0            # combined with the runtime's seed for this component
+
+        def __post_init__(self) -> None:
+            for f in fields(self.noise):
+                if getattr(self.noise, f.name) < 0.0:
+                    raise ValueError(f"noise.{f.name} must be >= 0")
+            if not 0.0 <= self.dropout <= 1.0:
+                raise ValueError(f"dropout must be in [0, 1], got {self.dropout}")
+            if self.latency < 0:
+                raise ValueError(f"latency must be >= 0, got {self.latency}")
+            if self.seed < 0:
+                raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+    truth = Input(VehicleState, doc="the plant's ground truth")
+    state = Output(VehicleState, doc="the measured state, stamped with the truth's time")
+
+    def setup(self) -> None:
+        pr = self.params
+        idx, std, bias = [], [], []
+        for group, names in NOISE_GROUPS.items():
+            s, b = getattr(pr.noise, group), getattr(pr.bias, group)
+            if s == 0.0 and b == 0.0:
+                continue
+            for n in names:
+                idx.append(_INDEX[n])
+                std.append(s)
+                bias.append(b)
+        self._idx = np.array(idx, dtype=np.intp)
+        self._std = np.array(std)
+        self._bias = np.array(bias)
+        self._noisy = bool(idx)
+
+    def reset(self) -> None:
+        seq = np.random.SeedSequence([int(self.seed) & 0xFFFF_FFFF_FFFF_FFFF, self.params.seed])
+        noise_seq, drop_seq = seq.spawn(2)
+        self._noise_rng = np.random.Generator(np.random.PCG64(noise_seq))
+        self._drop_rng = np.random.Generator(np.random.PCG64(drop_seq))
+        self._line: deque = deque()
+
+    def _measure(self, value: VehicleState) -> VehicleState:
+        if not self._noisy:
+            return value
+        v = np.frombuffer(value.to_bytes(), dtype="<f8", offset=4).copy()
+        v[self._idx] += self._bias + self._std * self._noise_rng.standard_normal(self._idx.size)
+        return VehicleState.from_bytes(_HEADER + v.tobytes())
+
+    def step(self, now, inputs):
+        s = inputs.truth
+        pr = self.params
+        measured = None if s is None else (s.t, self._measure(s.value))
+        if pr.latency:
+            self._line.append(measured)
+            if len(self._line) <= pr.latency:
+                return None
+            measured = self._line.popleft()
+        if measured is None:
+            return None
+        if pr.dropout > 0.0 and self._drop_rng.random() < pr.dropout:
+            return None
+        return {"state": Sample(measured[0], 0, measured[1])}

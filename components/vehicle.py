@@ -1,0 +1,95 @@
+"""The 10-DoF vehicle plant as a component (a thin adapter over ``components.vehicle_model``).
+
+    vehicle:
+      type: components.vehicle:Vehicle10DoF
+      params: {mu: 0.7, substeps: 5, vx0: 20.0, vehicle: {mass: 1700.0, delta_max: 0.5}}
+      inputs:
+        command: {from: controller/command, delay: 1}
+
+Each tick at time ``now`` the component publishes the state *at* ``now`` (stamped ``now``), then
+advances the plant to ``now + period`` with the command it holds (``latest``; zero torque and
+steer before the first one), in ``substeps`` fixed RK4 steps of period / substeps.  So the
+output never depends on the same tick's command, and the state published at tick k+1 is
+``vehicle_step(state_k, command_k)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dataflow import Component, Input, Output
+
+from . import vehicle_model as vm
+from .msgs import Command, VehicleState
+
+__all__ = ["Vehicle10DoF"]
+
+_MAX_SUBSTEP_NS = 2_000_000   # [ns] longest RK4 sub-step the plant is stable with (see vehicle_model)
+
+# VehicleState is the output vector of vehicle_model, float64 after float64: build it from the
+# array's bytes (the message's wire layout: a 4-byte CDR header, then little-endian doubles).
+assert VehicleState.fields == vm.OUTPUT_FIELDS
+assert set(VehicleState.field_types) == {"float64"} and VehicleState.size == 4 + 8 * vm.N_OUT
+_HEADER = VehicleState().to_bytes()[:4]
+
+
+def state_message(out: np.ndarray) -> VehicleState:
+    """The :class:`VehicleState` of an output vector of :func:`vehicle_model.vehicle_outputs`."""
+    return VehicleState.from_bytes(_HEADER + out.astype("<f8", copy=False).tobytes())
+
+
+class Vehicle10DoF(Component):
+    """Nonlinear four-wheel plant (the paper's 10-DoF Peugeot 406 model): Dugoff tires with
+    combined slip, elastic load transfer, aerodynamic drag, rolling resistance, actuator range
+    and rate limits.  See ``components/vehicle_model.py`` for the equations and units."""
+
+    @dataclass(frozen=True)
+    class Params:
+        mu: float = 1.0          # [-] road friction coefficient
+        substeps: int = 5        # RK4 steps per tick (5 ms tick -> 1 kHz plant)
+        x0: float = 0.0          # [m] initial global X of the CoG
+        y0: float = 0.0          # [m] initial global Y of the CoG
+        yaw0: float = 0.0        # [rad] initial heading
+        vx0: float = 0.0         # [m/s] initial speed (straight, wheels rolling freely)
+        vehicle: vm.VehicleParams = field(default_factory=vm.VehicleParams)  # car, tires, actuator limits
+
+        def __post_init__(self) -> None:
+            if self.substeps < 1:
+                raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+            if self.mu < 0.0:
+                raise ValueError(f"mu must be >= 0, got {self.mu}")
+            if self.vehicle.mu != vm.VehicleParams.mu:
+                raise ValueError("set the road friction with `mu`, not `vehicle.mu`")
+
+    command = Input(Command, doc="torque [N.m] and road-wheel steer [rad], usually over a delay-1 edge")
+    state = Output(VehicleState, doc="ground truth at the tick's time")
+
+    def setup(self) -> None:
+        pr = self.params
+        sub_ns = self.period_ns / pr.substeps
+        if sub_ns > _MAX_SUBSTEP_NS:
+            raise ValueError(f"{self.name}: sub-step of {sub_ns / 1e6:g} ms (period {self.period_ns / 1e6:g} ms "
+                             f"/ {pr.substeps} substeps) is longer than the plant's stable "
+                             f"{_MAX_SUBSTEP_NS / 1e6:g} ms: raise substeps")
+        self.vehicle_params = dataclasses.replace(pr.vehicle, mu=pr.mu)
+        self._p = vm.params_array(self.vehicle_params)
+        self._dt = self.period_ns * 1e-9
+        self._n = int(pr.substeps)
+
+    def reset(self) -> None:
+        pr = self.params
+        self.x = vm.initial_state(self._p, x0=pr.x0, y0=pr.y0, yaw0=pr.yaw0, vx0=pr.vx0)
+        self._u = np.zeros(vm.NU)
+
+    def step(self, now, inputs):
+        s = inputs.command
+        if s is not None:
+            c = s.value
+            self._u[vm.UT] = c.torque
+            self._u[vm.UD] = c.steer
+        msg = state_message(vm.outputs_of(self.x, self._p))
+        self.x = vm.vehicle_step(self.x, self._u, self._p, self._dt, self._n)
+        return {"state": msg}

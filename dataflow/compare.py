@@ -1,0 +1,162 @@
+"""Signal-by-signal comparison of two logs (``dataflow compare A B``).
+
+A signal is a numeric field of a topic, named ``topic.field`` (``vehicle/state.vx``).  Samples
+are matched by topic and time (``log_time``); for each signal the report gives the max and RMS
+difference over the matched samples and the first time the two part beyond the tolerance.  A
+topic or a field present in one log only, or sample times that do not match, is a divergence.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .log import LogError, log_info, raw_messages
+from .message import message_type_from_schema
+
+__all__ = ["SignalDiff", "compare_logs", "load_signals", "parse_tolerances"]
+
+
+@dataclass
+class SignalDiff:
+    signal: str
+    n: int = 0
+    max_abs: float = 0.0
+    rms: float = 0.0
+    first_divergence_s: float | None = None
+    tolerance: float = 0.0
+    note: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.first_divergence_s is None and not self.note
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"signal": self.signal, "n": self.n, "max_abs": _num(self.max_abs), "rms": _num(self.rms),
+                "first_divergence_s": self.first_divergence_s, "tolerance": self.tolerance,
+                "ok": self.ok, "note": self.note}
+
+
+def _num(x: float) -> float | str:
+    return x if math.isfinite(x) else str(x)
+
+
+def _dtype(cls) -> np.dtype:
+    names, formats, offsets = [], [], []
+    off = 0
+    for n, t in zip(cls.fields, cls.field_types):
+        size, align, fmt = {"float64": (8, 8, "<f8"), "int64": (8, 8, "<i8"), "bool": (1, 1, "?")}[t]
+        off += (-off) % align
+        names.append(n)
+        formats.append(fmt)
+        offsets.append(off + 4)
+        off += size
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": cls.size})
+
+
+def load_signals(path, topics: list[str] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{topic: (times [ns] int64 array, structured array of the decoded messages)}."""
+    times: dict[str, list[int]] = {}
+    datas: dict[str, list[bytes]] = {}
+    types: dict[str, Any] = {}
+    for topic, schema, msg in raw_messages(path, topics):
+        if topic not in types:
+            types[topic] = message_type_from_schema(schema.name, schema.data.decode())
+            times[topic], datas[topic] = [], []
+        times[topic].append(msg.log_time)
+        datas[topic].append(msg.data)
+    out = {}
+    for topic, cls in types.items():
+        buf = b"".join(datas[topic])
+        arr = np.frombuffer(buf, dtype=_dtype(cls)) if buf else np.zeros(0, dtype=_dtype(cls))
+        out[topic] = (np.asarray(times[topic], dtype=np.int64), arr)
+    return out
+
+
+def parse_tolerances(items: list[str] | None) -> dict[str, float]:
+    out = {}
+    for item in items or []:
+        key, sep, val = item.partition("=")
+        try:
+            if not sep or not key:
+                raise ValueError
+            out[key] = float(val)
+        except ValueError:
+            raise LogError(f"--tol {item!r}: expected SIGNAL=VALUE (a number), e.g. vehicle/state.vx=1e-9") from None
+    return out
+
+
+def _tol_for(signal: str, tols: dict[str, float]) -> float:
+    best, best_len = 0.0, -1
+    for pat, v in tols.items():
+        if fnmatch.fnmatchcase(signal, pat) and len(pat) > best_len:
+            best, best_len = v, len(pat)
+    return best
+
+
+def compare_logs(a, b, *, signals: list[str] | None = None, tolerances: dict[str, float] | None = None
+                 ) -> list[SignalDiff]:
+    tolerances = tolerances or {}
+    ia, ib = log_info(a), log_info(b)
+    pats = signals or ["*"]
+
+    def wanted(sig: str) -> bool:
+        topic = sig.split(".", 1)[0]
+        return any(fnmatch.fnmatchcase(sig, p) or fnmatch.fnmatchcase(topic, p) for p in pats)
+
+    topics = sorted(set(ia.topics) | set(ib.topics))
+    topics = [t for t in topics if any(wanted(t) or fnmatch.fnmatchcase(t, p.split(".", 1)[0]) for p in pats)]
+    sa = load_signals(a, [t for t in topics if t in ia.topics])
+    sb = load_signals(b, [t for t in topics if t in ib.topics])
+    out: list[SignalDiff] = []
+    for topic in topics:
+        if topic not in sa or topic not in sb:
+            where = "B" if topic in sa else "A"
+            if topic in ia.topics and topic in ib.topics:   # present, but no messages on one side
+                ta = sa.get(topic, (np.zeros(0, np.int64), None))[0]
+                tb = sb.get(topic, (np.zeros(0, np.int64), None))[0]
+                if len(ta) == len(tb) == 0:
+                    continue
+            out.append(SignalDiff(topic, note=f"topic missing in {where}", first_divergence_s=None))
+            continue
+        (ta, va), (tb, vb) = sa[topic], sb[topic]
+        fa, fb = set(va.dtype.names or ()), set(vb.dtype.names or ())
+        common, ia_idx, ib_idx = np.intersect1d(ta, tb, assume_unique=False, return_indices=True)
+        time_note = ""
+        first_time_mismatch = None
+        if len(common) != len(ta) or len(common) != len(tb) or len(np.unique(ta)) != len(ta):
+            only = np.setxor1d(ta, tb)
+            time_note = f"sample times differ ({len(ta)} in A, {len(tb)} in B, {len(common)} matched)"
+            first_time_mismatch = float(only[0]) / 1e9 if len(only) else None
+        for fname in sorted(fa | fb):
+            sig = f"{topic}.{fname}"
+            if not wanted(sig):
+                continue
+            if fname not in fa or fname not in fb:
+                out.append(SignalDiff(sig, note=f"field missing in {'B' if fname in fa else 'A'}"))
+                continue
+            x = va[fname][ia_idx].astype(np.float64)
+            y = vb[fname][ib_idx].astype(np.float64)
+            tol = _tol_for(sig, tolerances)
+            d = SignalDiff(sig, n=len(common), tolerance=tol, note=time_note)
+            if len(common):
+                diff = np.abs(y - x)
+                both_nan = np.isnan(x) & np.isnan(y)
+                diff = np.where(both_nan, 0.0, diff)
+                diff = np.where(np.isnan(diff), np.inf, diff)
+                d.max_abs = float(diff.max())
+                d.rms = float(np.sqrt(np.mean(np.square(np.where(np.isfinite(diff), diff, 0.0)))))
+                if not np.all(np.isfinite(diff)):
+                    d.rms = float("inf")
+                bad = np.nonzero(diff > tol)[0]
+                if len(bad):
+                    d.first_divergence_s = float(common[bad[0]]) / 1e9
+            if first_time_mismatch is not None:
+                d.first_divergence_s = (first_time_mismatch if d.first_divergence_s is None
+                                        else min(d.first_divergence_s, first_time_mismatch))
+            out.append(d)
+    return out

@@ -1,0 +1,177 @@
+"""Replay: a graph rewrite in which players stand in for the components whose outputs a log holds.
+
+For every replaced component a :class:`Player` of the same name takes its place, with the same
+output ports (so every topic keeps its name) and no inputs; it publishes each recorded sample
+on the tick that published it (the log's ``publish_time``), with its recorded time ``t`` and
+bytes.  Everything else runs live under the same clock, whose time base is the log's.
+
+- open loop: ``--replace vehicle,observer,reference`` feeds recorded sensors to a new controller;
+- closed loop: ``--replace reference`` replays the exogenous input and re-runs the plant;
+- replaying a log through its own graph with ``--replace reference`` reproduces it bit for bit.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import fnmatch
+import pathlib
+from typing import Any
+
+import yaml
+
+from .component import Component, Output
+from .graph import RECORDER, Graph, GraphError, parse_graph
+from .log import LogError, log_info, raw_messages, read_metadata
+from .message import message_type_from_schema
+from .sample import Sample
+from .units import parse_duration
+
+__all__ = ["Player", "replay_graph", "graph_from_log"]
+
+
+class Player(Component):
+    """Publishes recorded samples of ``topics`` (port -> topic in the log) tick by tick."""
+
+    @dataclasses.dataclass(frozen=True)
+    class Params:
+        log: pathlib.Path
+        topics: dict[str, str] = dataclasses.field(default_factory=dict)   # output port -> log topic
+        period_ns: int = 0        # the replay clock's period (to map publish times to ticks)
+
+    @classmethod
+    def ports_for(cls, params: "Player.Params") -> tuple[dict, dict]:
+        info = log_info(params.log)
+        outs = {}
+        with open(params.log, "rb") as f:
+            from mcap.reader import make_reader
+            summary = make_reader(f).get_summary()
+        by_topic = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
+        for port, topic in params.topics.items():
+            if topic not in info.topics or info.topics[topic].count == 0:
+                raise ValueError(f"the log {params.log} has no topic {topic!r} "
+                                 f"(topics: {', '.join(sorted(info.topics))})")
+            sch = by_topic[topic]
+            o = Output(message_type_from_schema(sch.name, sch.data.decode()))
+            o.name = port
+            outs[port] = o
+        return {}, outs
+
+    def setup(self) -> None:
+        topics = {t: p for p, t in self.params.topics.items()}
+        self._by_tick: dict[str, tuple[list[int], list[Sample]]] = {}
+        types: dict[str, Any] = {}
+        staged: dict[str, list[tuple[int, Sample]]] = {p: [] for p in self.params.topics}
+        for topic, schema, msg in raw_messages(self.params.log, list(topics)):
+            port = topics[topic]
+            cls = types.get(topic)
+            if cls is None:
+                cls = types[topic] = self.outputs_spec[port].type
+            staged[port].append((msg.publish_time, Sample(msg.log_time, msg.sequence, cls.from_bytes(msg.data))))
+        for port, items in staged.items():
+            items.sort(key=lambda x: (x[0], x[1].seq))
+            self._by_tick[port] = ([pt for pt, _ in items], [s for _, s in items])
+        self._pos = {p: 0 for p in self._by_tick}
+
+    def reset(self) -> None:
+        self._pos = {p: 0 for p in self._by_tick}
+        self._started = False
+
+    def step(self, now: int, inputs: Any) -> dict[str, Sample]:
+        out = {}
+        for port, (pts, samples) in self._by_tick.items():
+            i = self._pos[port]
+            if not self._started:   # first step (possibly mid-log): skip what came before
+                i = bisect.bisect_left(pts, now)
+            # everything published up to this tick; at most one sample per port and tick
+            j = i
+            while j < len(pts) and pts[j] <= now:
+                j += 1
+            if j > i:
+                out[port] = samples[j - 1]
+            self._pos[port] = j
+        self._started = True
+        return out
+
+
+def graph_from_log(log: str | pathlib.Path) -> tuple[str, pathlib.Path, dict]:
+    """The graph text a log was recorded from, the folder its paths resolve against, metadata."""
+    meta = read_metadata(log).get("dataflow.run")
+    if not meta or "graph" not in meta:
+        raise LogError(f"{log}: no dataflow.run metadata (was it recorded by dataflow?)")
+    return meta["graph"], pathlib.Path(meta.get("graph_dir") or "."), meta
+
+
+def replay_graph(log: str | pathlib.Path, *, through: str | pathlib.Path | None = None,
+                 replace: list[str], start: str | float | None = None, end: str | float | None = None,
+                 topics: list[str] | None = None, remap: list[str] | None = None,
+                 sets: list[str] | None = None, mode: str | None = None, speed: float | None = None) -> Graph:
+    """The rewritten graph: players for ``replace``, the rest of ``through`` (or the log's graph)."""
+    log = pathlib.Path(log).resolve()
+    info = log_info(log)
+    if through is not None:
+        p = pathlib.Path(through)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise GraphError(str(through), None, "", f"cannot read graph: {exc.strerror or exc}") from None
+        file, base = str(through), p.resolve().parent
+    else:
+        text, base, _ = graph_from_log(log)
+        file = f"{log} (recorded graph)"
+    first = parse_graph(text, file=file, base_dir=base, sets=sets)   # validates the original
+    data = first.data
+    comps = data["components"]
+    for name in replace:
+        if name not in comps:
+            raise GraphError("--replace", None, name, f"no component {name!r} in the graph "
+                             f"(components: {', '.join(comps)})")
+    remaps = {}
+    for item in remap or []:
+        a, sep, b = item.partition("=")
+        if not sep or a.count("/") != 1 or b.count("/") != 1:
+            raise GraphError("--remap", None, item, "expected LOG_TOPIC=GRAPH_TOPIC (component/port each)")
+        remaps[b] = a
+    if info.start is None:
+        raise LogError(f"{log}: the log holds no messages")
+    t_start = info.start if start is None else _time(start, "--start")
+    t_end = info.end if end is None else _time(end, "--end")
+    if not (info.start <= t_start <= info.end) or not (info.start <= t_end <= info.end) or t_end < t_start:
+        raise GraphError("--start/--end", None, f"{t_start / 1e9:g}..{t_end / 1e9:g} s",
+                         f"outside the log's time span {info.start / 1e9:g}..{info.end / 1e9:g} s")
+    period = first.clock.period_ns
+    t_start -= (t_start - first.clock.start_ns) % period     # on the graph's tick grid
+    for name in replace:
+        spec = first.components[name]
+        ports = {}
+        for port in spec.outputs:
+            topic = f"{name}/{port}"
+            if topics and not any(fnmatch.fnmatchcase(topic, pat) for pat in topics):
+                continue
+            ports[port] = remaps.get(topic, topic)
+        if not ports and spec.outputs:
+            raise GraphError("--topics", None, name, f"the topic filter leaves no topic of {name!r} to replay")
+        new = {"type": "dataflow.replay:Player",
+               "params": {"log": str(log), "topics": ports, "period_ns": period}}
+        if "process" in comps[name]:
+            new["process"] = comps[name]["process"]
+        if "host" in comps[name]:
+            new["host"] = comps[name]["host"]
+        comps[name] = new
+    clock = dict(data.get("clock") or {})
+    clock["start"] = f"{t_start}ns"
+    clock["duration"] = f"{t_end - t_start + period}ns"
+    if mode:
+        clock["mode"] = mode
+    if speed:
+        clock["speed"] = speed
+    data["clock"] = clock
+    new_text = yaml.safe_dump(data, sort_keys=False)
+    return parse_graph(new_text, file=f"{file} (replay)", base_dir=base)
+
+
+def _time(v: str | float, what: str) -> int:
+    try:
+        return parse_duration(v)
+    except ValueError as exc:
+        raise GraphError(what, None, str(v), str(exc)) from None

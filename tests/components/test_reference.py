@@ -1,0 +1,93 @@
+"""Reference rebuilt from a recorded drive (rho = a_y / V_x^2, then integrate), and its component."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import fresnel
+
+from components.reference import Reference, rebuild_reference
+
+TS = 0.005
+
+
+def test_recovers_a_circle():
+    R, V = 40.0, 15.0
+    t = np.arange(0.0, 2 * math.pi * R / V, TS)  # one lap
+    ref = rebuild_reference(t, np.full_like(t, V), np.full_like(t, V * V / R))
+    w = V / R
+    np.testing.assert_allclose(ref.kappa, 1.0 / R)
+    np.testing.assert_allclose(ref.psi, w * t, atol=1e-12)
+    np.testing.assert_allclose(ref.s, V * t, atol=1e-9)
+    np.testing.assert_allclose(ref.x, R * np.sin(w * t), atol=2e-4)
+    np.testing.assert_allclose(ref.y, R * (1 - np.cos(w * t)), atol=2e-4)
+    np.testing.assert_allclose(ref.dpsi, w)
+    np.testing.assert_allclose(ref.dv, 0.0, atol=1e-9)
+
+
+def test_recovers_a_circle_from_an_offset_start_and_right_turn():
+    R, V = 60.0, 20.0
+    x0, y0, psi0 = 100.0, -20.0, 0.7
+    t = np.arange(0.0, 10.0, TS)
+    ref = rebuild_reference(t, np.full_like(t, V), np.full_like(t, -V * V / R), x0=x0, y0=y0,
+                            psi0=psi0)
+    # centre to the right of the start
+    cx, cy = x0 + R * math.sin(psi0), y0 - R * math.cos(psi0)
+    np.testing.assert_allclose(np.hypot(ref.x - cx, ref.y - cy), R, atol=2e-4)
+    np.testing.assert_allclose(ref.psi, psi0 - V / R * t, atol=1e-12)
+
+
+def test_recovers_a_clothoid_at_varying_speed():
+    # kappa = c s while accelerating: V = V0 + a t, a_y = V^2 c s
+    c, V0, a = 1.0 / 2000.0, 10.0, 1.5
+    t = np.arange(0.0, 8.0, TS)
+    V = V0 + a * t
+    s = V0 * t + 0.5 * a * t * t
+    ref = rebuild_reference(t, V, V * V * c * s)
+    np.testing.assert_allclose(ref.s, s, atol=1e-9)
+    np.testing.assert_allclose(ref.kappa, c * s, atol=1e-12)
+    np.testing.assert_allclose(ref.psi, 0.5 * c * s * s, atol=1e-5)
+    A = math.sqrt(math.pi / c)
+    S, C = fresnel(s / A)
+    np.testing.assert_allclose(ref.x, A * C, atol=1e-3)
+    np.testing.assert_allclose(ref.y, A * S, atol=1e-3)
+    np.testing.assert_allclose(ref.dv, a, atol=1e-9)
+
+
+def test_derivatives_for_the_controllers():
+    t = np.arange(0.0, 6.0, TS)
+    vx = 20.0 + np.sin(0.8 * t)
+    vy = 0.3 * np.sin(1.2 * t)
+    r = 0.2 * np.cos(0.5 * t)
+    ref = rebuild_reference(t, vx, np.zeros_like(t), vy=vy, r=r)
+    inner = slice(20, -20)
+    np.testing.assert_allclose(ref.dv[inner], 0.8 * np.cos(0.8 * t[inner]), atol=1e-6)
+    np.testing.assert_allclose(ref.dvy[inner], 0.36 * np.cos(1.2 * t[inner]), atol=1e-6)
+    np.testing.assert_allclose(ref.ddvy[inner], -0.432 * np.sin(1.2 * t[inner]), atol=1e-4)
+    np.testing.assert_allclose(ref.dr[inner], -0.1 * np.sin(0.5 * t[inner]), atol=1e-6)
+    np.testing.assert_allclose(ref.ddr[inner], -0.05 * np.cos(0.5 * t[inner]), atol=1e-4)
+    # central differences when the Savitzky-Golay window is off
+    ref2 = rebuild_reference(t, vx, np.zeros_like(t), deriv_window=0)
+    np.testing.assert_allclose(ref2.dv[inner], 0.8 * np.cos(0.8 * t[inner]), atol=1e-4)
+
+
+def test_at_interpolates_and_flags_the_ends():
+    t = np.arange(0.0, 1.0, TS)
+    ref = rebuild_reference(t, 10.0 + t, np.zeros_like(t))
+    v = ref.at(0.5025)
+    assert v["v"] == pytest.approx(10.5025) and v["valid"]
+    end = ref.at(5.0)
+    assert not end["valid"] and end["v"] == pytest.approx(10.0 + t[-1])
+    msg = Reference(**ref.at(0.25))
+    assert msg.v == pytest.approx(10.25) and msg.valid
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError):
+        rebuild_reference([0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
+    with pytest.raises(ValueError):
+        rebuild_reference([0.0], [1.0], [0.0])
+    # standstill: no curvature from a_y / V^2
+    t = np.arange(0.0, 1.0, TS)
+    ref = rebuild_reference(t, np.zeros_like(t), np.ones_like(t))
+    assert np.all(ref.kappa == 0.0) and np.all(ref.x == 0.0)
