@@ -55,14 +55,23 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
     from .runtime import default_log_path, run_single
     if getattr(args, "no_record", False) or g.record is None:
         path = None
+        g = g.without_recorder()
     else:
         path = pathlib.Path(args.record) if args.record else default_log_path(g)
     argv = ["dataflow"] + sys.argv[1:]
+    control = bool(getattr(args, "control", False)) or g.clock.mode == "realtime"
+    paused = bool(getattr(args, "paused", False))
+
+    def started(run_id: str) -> None:
+        if control or paused or not single:
+            print(f"run {run_id} started ({'paused; ' if paused else ''}`dataflow ctl {run_id} "
+                  "pause|resume|step|seek T|speed X`)", file=sys.stderr, flush=True)
     if single:
-        res = run_single(g, record_path=path, argv=argv)
+        res = run_single(g, record_path=path, argv=argv, control=control or paused, on_start=started,
+                         start_paused=paused)
     else:
         from .supervisor import run_multi
-        res = run_multi(g, record_path=path, argv=argv)
+        res = run_multi(g, record_path=path, argv=argv, on_start=started, start_paused=paused)
     return _report_run(g, res)
 
 
@@ -126,6 +135,21 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_ctl(args: argparse.Namespace) -> int:
+    from .control import ControlError, send_control
+    try:
+        reply = send_control(args.run_id, args.command, args.value, endpoint=args.connect)
+    except ControlError as exc:
+        return _fail(str(exc))
+    if not reply.get("ok"):
+        return _fail(reply.get("error", "refused"))
+    st = reply["state"]
+    print(json.dumps(st) if args.json else
+          f"run {args.run_id}: {'paused' if st['paused'] else 'running'}, speed {st['speed']:g}, "
+          f"released tick {st['released_tick']}, completed tick {st.get('progress')}")
+    return EXIT_OK
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from .log import log_info
     info = log_info(args.log)
@@ -180,11 +204,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="PATH", help="log file (default logs/<graph>-<time>.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--single-process", action="store_true", help="run every component in this process")
+    p.add_argument("--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
+    p.add_argument("--paused", action="store_true", help="start paused (step with `dataflow ctl RUN step`)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="check a graph without running it")
     graph_args(p)
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("ctl", help="control a running graph: pause, resume, step [N], seek T, speed X, status")
+    p.add_argument("run_id")
+    p.add_argument("command", choices=["pause", "resume", "step", "seek", "speed", "status"])
+    p.add_argument("value", nargs="?")
+    p.add_argument("--connect", metavar="ENDPOINT", help="the run's zenoh endpoint (default: from the run dir)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_ctl)
 
     p = sub.add_parser("replay", help="replay a log through live components (a graph rewrite)")
     p.add_argument("log")
@@ -200,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--remap", nargs="+", metavar="FROM=TO", help="log topic FROM feeds graph topic TO")
     p.add_argument("--set", action="append", metavar="C.P=V")
     p.add_argument("--multi-process", action="store_true", help="one process per placement group")
+    p.add_argument("--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
+    p.add_argument("--paused", action="store_true", help="start paused")
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("rerun", help="run again exactly what a log was recorded from")

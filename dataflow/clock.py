@@ -63,6 +63,8 @@ class Clock:
         self.overruns = Overruns()
         self._checked = -1     # realtime: last tick whose deadline was checked
         self.paused = False
+        self._anchor_tick = 0  # realtime: release_time(k) = start + (k - anchor) * period / speed
+        self.rebases: list[tuple[int, int]] = []   # (from tick, new start_ns) asked by seek
 
     @property
     def realtime(self) -> bool:
@@ -73,10 +75,45 @@ class Clock:
 
     def release_time(self, tick: int) -> int:
         assert self.start_ns is not None
-        return self.start_ns + int(tick * self.period_ns / self.speed)
+        return self.start_ns + int((tick - self._anchor_tick) * self.period_ns / self.speed)
+
+    # ----- player controls -----------------------------------------------------------------
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self) -> None:
+        if self.paused and self.start_ns is not None:
+            self._reanchor()
+        self.paused = False
+
+    def step(self, n: int = 1) -> None:
+        """While paused: release ``n`` more ticks."""
+        self.paused = True
+        self.released = min(self.released + n, self.n_ticks - 1)
+
+    def set_speed(self, speed: float) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        self.speed = float(speed)
+        if self.start_ns is not None:
+            self._reanchor()
+
+    def seek(self, t_ns: int) -> tuple[int, int]:
+        """From the next unreleased tick on, simulation time restarts at ``t_ns``."""
+        k0 = self.released + 1
+        self.rebases.append((k0, t_ns - k0 * self.period_ns))
+        return k0, t_ns
+
+    def _reanchor(self) -> None:
+        # the next tick is due now: no burst of catch-up ticks after a pause or a speed change
+        self._anchor_tick = self.released + 1
+        self.start_ns = time.monotonic_ns()
+        self._checked = max(self._checked, self.released)
 
     def horizon(self, progress: int) -> int:
         """The last tick that may run, given that every process completed ``progress``."""
+        if self.paused:
+            return self.released
         if self.mode == "sim":
             h = progress + self.window
         else:
@@ -87,9 +124,13 @@ class Clock:
         self.released = min(max(self.released, h), self.n_ticks - 1)
         return self.released
 
+    def state(self) -> dict:
+        return {"paused": self.paused, "speed": self.speed, "released_tick": self.released,
+                "mode": self.mode, "overruns": self.overruns.count}
+
     def next_release_ns(self) -> int | None:
         """Realtime: when the next tick is due (monotonic ns); None when all are released."""
-        if self.mode != "realtime" or self.released + 1 >= self.n_ticks:
+        if self.paused or self.mode != "realtime" or self.released + 1 >= self.n_ticks:
             return None
         return self.release_time(self.released + 1)
 

@@ -112,6 +112,7 @@ class Node:
         self.syncs = [b for b in inputs if b.policy == "sync"]
         self.steps = 0
         self.failed = False       # a node that raised never steps again (the run is ending)
+        self.rebases: list[tuple[int, int]] = []   # (from tick, start_ns): a seek changes the time base
 
     @property
     def done(self) -> bool:
@@ -127,6 +128,8 @@ class Node:
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance."""
         k = self.next_tick
+        if self.rebases and k >= self.rebases[0][0]:
+            self.start_ns = self.rebases.pop(0)[1]
         now = self.start_ns + k * self.tick_ns
         values: dict[str, Any] = {}
         new = []
@@ -264,6 +267,10 @@ class Executor:
                     ran += 1
             if ran == before:
                 return ran
+
+    def rebase(self, from_tick: int, start_ns: int) -> None:
+        for n in self.nodes:
+            n.rebases.append((from_tick, start_ns))
 
     def drain(self, horizon: int) -> None:
         """After a failure: run what can still run (so the recorder logs every tick completed before

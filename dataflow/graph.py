@@ -112,6 +112,16 @@ class Graph:
         return {f"{c.name}/{p}": o.type for c in self.components.values() for p, o in c.outputs.items()
                 if c.name != RECORDER}
 
+    def without_recorder(self) -> "Graph":
+        """The same graph with its recorder left out (``--no-record``)."""
+        if self.record is None:
+            return self
+        data = dict(self.data)
+        data["record"] = False
+        return dataclasses.replace(self, record=None, data=data,
+                                   text=yaml.safe_dump(data, sort_keys=False),
+                                   components={n: c for n, c in self.components.items() if n != RECORDER})
+
     def processes(self) -> dict[str, list[str]]:
         groups: dict[str, list[str]] = {}
         for c in self.components.values():

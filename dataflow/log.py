@@ -46,8 +46,12 @@ def raw_messages(path: str | pathlib.Path, topics: list[str] | None = None, star
     p = _check(path)
     with open(p, "rb") as f:
         r = _reader(f)
-        for schema, channel, msg in r.iter_messages(topics=topics, start_time=start, end_time=end,
-                                                     log_time_order=True):
+        kw = {}
+        if start is not None:
+            kw["starting_at"] = max(0, start)
+        if end is not None:
+            kw["ending_before"] = end
+        for schema, channel, msg in r.iter_messages(topics=topics, log_time_order=True, **kw):
             yield channel.topic, schema, msg
 
 

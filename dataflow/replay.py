@@ -31,7 +31,14 @@ __all__ = ["Player", "replay_graph", "graph_from_log"]
 
 
 class Player(Component):
-    """Publishes recorded samples of ``topics`` (port -> topic in the log) tick by tick."""
+    """Publishes recorded samples of ``topics`` (port -> topic in the log) tick by tick.
+
+    Samples are loaded a block of log time at a time through the log's chunk index, so starting
+    or seeking in the middle of a long log does not read it from the start."""
+
+    seekable = True
+    BLOCK_NS = 10_000_000_000        # [ns] log time loaded at once
+    MAX_LATENCY_NS = 2_000_000_000   # [ns] publish_time - log_time of a late sample, at most
 
     @dataclasses.dataclass(frozen=True)
     class Params:
@@ -58,39 +65,47 @@ class Player(Component):
         return {}, outs
 
     def setup(self) -> None:
-        topics = {t: p for p, t in self.params.topics.items()}
-        self._by_tick: dict[str, tuple[list[int], list[Sample]]] = {}
-        types: dict[str, Any] = {}
-        staged: dict[str, list[tuple[int, Sample]]] = {p: [] for p in self.params.topics}
-        for topic, schema, msg in raw_messages(self.params.log, list(topics)):
-            port = topics[topic]
-            cls = types.get(topic)
-            if cls is None:
-                cls = types[topic] = self.outputs_spec[port].type
-            staged[port].append((msg.publish_time, Sample(msg.log_time, msg.sequence, cls.from_bytes(msg.data))))
-        for port, items in staged.items():
-            items.sort(key=lambda x: (x[0], x[1].seq))
-            self._by_tick[port] = ([pt for pt, _ in items], [s for _, s in items])
-        self._pos = {p: 0 for p in self._by_tick}
+        self._topics = {t: p for p, t in self.params.topics.items()}
+        self._types = {p: self.outputs_spec[p].type for p in self.params.topics}
+        self._block: tuple[int, int] | None = None
+        self._last_now: int | None = None
 
     def reset(self) -> None:
-        self._pos = {p: 0 for p in self._by_tick}
-        self._started = False
+        self._block = None
+        self._last_now = None
+
+    def _load(self, now: int) -> None:
+        """Samples published in [now, now + BLOCK_NS), indexed per port."""
+        a, b = now, now + self.BLOCK_NS
+        staged: dict[str, list[tuple[int, int, Sample]]] = {p: [] for p in self.params.topics}
+        for topic, schema, msg in raw_messages(self.params.log, list(self._topics),
+                                               start=a - self.MAX_LATENCY_NS, end=b):
+            if a <= msg.publish_time < b:
+                port = self._topics[topic]
+                staged[port].append((msg.publish_time, msg.sequence,
+                                     Sample(msg.log_time, msg.sequence, self._types[port].from_bytes(msg.data))))
+        self._data = {}
+        for port, items in staged.items():
+            items.sort(key=lambda x: (x[0], x[1]))
+            self._data[port] = ([pt for pt, _, _ in items], [smp for _, _, smp in items])
+        self._pos = {p: 0 for p in self._data}
+        self._block = (a, b)
 
     def step(self, now: int, inputs: Any) -> dict[str, Sample]:
+        jumped = self._last_now is None or now != self._last_now + self.period_ns
+        self._last_now = now
+        if self._block is None or not (self._block[0] <= now < self._block[1]) or jumped:
+            if self._block is None or not (self._block[0] <= now < self._block[1]):
+                self._load(now)
+            self._pos = {p: bisect.bisect_left(pts, now) for p, (pts, _) in self._data.items()}
         out = {}
-        for port, (pts, samples) in self._by_tick.items():
-            i = self._pos[port]
-            if not self._started:   # first step (possibly mid-log): skip what came before
-                i = bisect.bisect_left(pts, now)
-            # everything published up to this tick; at most one sample per port and tick
-            j = i
-            while j < len(pts) and pts[j] <= now:
+        for port, (pts, samples) in self._data.items():
+            i = j = self._pos[port]
+            while j < len(pts) and pts[j] <= now:     # at most one per port and tick
                 j += 1
             if j > i:
                 out[port] = samples[j - 1]
             self._pos[port] = j
-        self._started = True
         return out
 
 

@@ -3,6 +3,7 @@ and the single-process run."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import pathlib
@@ -10,6 +11,7 @@ import platform
 import secrets
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -193,12 +195,15 @@ class _Signals:
 
 def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
                progress: bool | None = None, argv: list[str] | None = None,
-               on_tick: Callable[[int], None] | None = None) -> RunResult:
-    """Run the whole graph in this process: every hop is a local call."""
+               on_tick: Callable[[int], None] | None = None, control: bool = False,
+               on_start: Callable[[str], None] | None = None, start_paused: bool = False) -> RunResult:
+    """Run the whole graph in this process: every hop is a local call.
+
+    ``control``: accept player controls (``dataflow ctl``) through a zenoh queryable."""
     run_id = run_id or new_run_id()
     clk = graph.clock
-    if graph.record is None:
-        record_path = None
+    if record_path is None:
+        graph = graph.without_recorder()
     info = recorder_info(graph, run_id, clk.mode, argv)
     nodes = build_nodes(graph, record_path=record_path, info=info)
     ex = Executor(nodes, clk.n_ticks)
@@ -209,19 +214,41 @@ def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id:
     status, error = "completed", None
     set_up: list[Node] = []
     t0 = monotonic_ns()
+    lock = threading.Lock() if control else contextlib.nullcontext()
+    wake = threading.Event()
+    ctl = session = None
     with _Signals() as sig:
         try:
+            if control:
+                from .control import ControlServer, apply_command
+                from .transport import free_port, open_session
+                ep = f"tcp/127.0.0.1:{free_port()}"
+                session = open_session(listen=[ep])
+                seekable = any(getattr(n.comp, "seekable", False) for n in nodes)
+
+                def handle(cmd: str, value: Any) -> dict:
+                    with lock:
+                        st = apply_command(clock, cmd, value, ex.rebase if seekable else None)
+                        st["progress"] = ex.progress
+                    wake.set()
+                    return st
+                ctl = ControlServer(session, run_id, ep, handle)
             start_components(nodes, set_up)
+            if on_start is not None:
+                on_start(run_id)
             t0 = monotonic_ns()
             clock.start()
+            if start_paused:
+                clock.pause()
             last_progress = -1
             while not ex.done:
                 if sig.received is not None:
                     status = "interrupted"
                     error = f"interrupted by {signal.Signals(sig.received).name}"
                     break
-                horizon = clock.horizon(ex.progress)
-                ran = ex.run_ready(horizon)
+                with lock:
+                    horizon = clock.horizon(ex.progress)
+                    ran = ex.run_ready(horizon)
                 p = ex.progress
                 if clock.realtime:
                     for k, late in clock.completed(p):
@@ -234,8 +261,11 @@ def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id:
                     if on_tick is not None:
                         on_tick(p)
                 if not ran and not ex.done:
-                    if clock.realtime and horizon < clk.n_ticks - 1:
-                        clock.wait_next(timeout_s=0.2)
+                    if clock.paused:
+                        wake.wait(0.1)
+                        wake.clear()
+                    elif clock.realtime and horizon < clk.n_ticks - 1:
+                        clock.wait_next(timeout_s=0.05 if control else 0.2)
                     else:
                         raise RunError(f"graph stalled: {ex.stalled_report()}")
         except StepError as exc:
@@ -255,6 +285,10 @@ def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id:
             teardown_errors = _teardown(set_up)
             if teardown_errors and result.status == "completed":
                 result.status, result.error = "failed", teardown_errors[0]
+            if ctl is not None:
+                ctl.close()
+            if session is not None:
+                session.close()
     return result
 
 

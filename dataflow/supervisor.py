@@ -54,12 +54,12 @@ def _describe_exit(code: int | None) -> str:
 
 def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
               progress: bool | None = None, argv: list[str] | None = None, start_timeout: float = 60.0,
-              python: str | None = None) -> RunResult:
+              python: str | None = None, on_start: Any = None, start_paused: bool = False) -> RunResult:
     """Run the graph with one OS process per placement group (``process:``)."""
     run_id = run_id or new_run_id()
     clk = graph.clock
-    if graph.record is None:
-        record_path = None
+    if record_path is None:
+        graph = graph.without_recorder()
     groups = graph.processes()
     procs = list(groups)
     st = _State(procs)
@@ -119,6 +119,19 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
             liv.declare_subscriber(ready_key(run_id, "*"), on_ready, history=True)]
     info = recorder_info(graph, run_id, clk.mode, argv)
     info.pop("topics")
+    from .control import ControlServer, apply_command
+    seekable = any(getattr(c.cls, "seekable", False) for c in graph.components.values())
+
+    def on_seek(k0: int, start_ns: int) -> None:
+        event_pub.put(json.dumps({"kind": "rebase", "data": {"from_tick": k0, "start_ns": start_ns}}).encode())
+
+    def handle(cmd: str, value: Any) -> dict:
+        with st.cv:
+            state = apply_command(clock, cmd, value, on_seek if seekable else None)
+            state["progress"] = min(st.progress.values())
+            st.cv.notify_all()
+        return state
+    ctl = ControlServer(session, run_id, sup_ep, handle)
     result = None
     with _Signals() as sig:
         try:
@@ -154,7 +167,11 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                                      f"{', '.join(comps)} did not announce themselves")
                     st.cv.wait(0.05)
             # ---- run ------------------------------------------------------------------------
+            if on_start is not None:
+                on_start(run_id)
             clock.start()
+            if start_paused:
+                clock.pause()
             t0 = monotonic_ns()
             published = -1
             last_seen = -1
@@ -229,6 +246,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                     s.undeclare()
                 except Exception:
                     pass
+            ctl.close()
             sup_token.undeclare()
             session.close()
             for f in logs.values():

@@ -159,8 +159,11 @@ class Worker:
         try:
             msg = json.loads(zs.payload.to_bytes())
             with self.lock:
-                for n in self.nodes:
-                    n.comp.run_event(msg["kind"], msg["data"])
+                if msg["kind"] == "rebase":
+                    self.ex.rebase(int(msg["data"]["from_tick"]), int(msg["data"]["start_ns"]))
+                else:
+                    for n in self.nodes:
+                        n.comp.run_event(msg["kind"], msg["data"])
         except BaseException as exc:
             self._fail_exc(exc)
 

@@ -185,3 +185,52 @@ def test_recover_keeps_a_prefix_at_every_cut(demo_log, tmp_path):
         kept_counts.append(r.kept)
     assert kept_counts == sorted(kept_counts) and kept_counts[-1] > 0.9 * len(want)
     assert main(["recover", str(tmp_path / "missing.mcap"), str(tmp_path / "x.mcap")]) == 2
+
+
+def test_player_controls_step_a_paused_replay_tick_by_tick(demo_log, tmp_path, monkeypatch):
+    import threading
+    import time as _time
+    from dataflow.control import send_control
+    monkeypatch.setenv("DATAFLOW_RUN_DIR", str(tmp_path / "runs"))
+    g = replay_graph(demo_log, replace=["setpoint", "plant"])
+    out = tmp_path / "ctl.mcap"
+    started = threading.Event()
+    ids = []
+    res = {}
+
+    def go():
+        res["r"] = run_single(g, record_path=out, progress=False, control=True, start_paused=True,
+                              on_start=lambda rid: (ids.append(rid), started.set()))
+    th = threading.Thread(target=go)
+    th.start()
+    try:
+        assert started.wait(30)
+        rid = ids[0]
+
+        def status_until(pred):
+            for _ in range(500):                   # bounded poll of the run's state
+                st = send_control(rid, "status")["state"]
+                if pred(st):
+                    return st
+                _time.sleep(0.01)
+            raise AssertionError(st)
+        st = status_until(lambda s: s["paused"])
+        assert st["released_tick"] == -1 and st["progress"] == -1
+        for k in range(3):
+            assert send_control(rid, "step")["state"]["released_tick"] == k
+            status_until(lambda s, k=k: s["progress"] == k)
+        assert send_control(rid, "seek", "5s")["state"]["released_tick"] == 2
+        send_control(rid, "step")
+        status_until(lambda s: s["progress"] == 3)
+        bad = send_control(rid, "speed", "-1")
+        assert not bad["ok"] and "positive" in bad["error"]
+        send_control(rid, "resume")
+    finally:
+        th.join(60)
+    r = res["r"]
+    assert r.status == "completed"
+    ys = [m for m in msgs(out) if m[0] == "plant/y"]
+    # ticks 0, 1, 2 replay t = 0, 5, 10 ms; after the seek, tick 3 replays the sample of t = 5 s
+    assert [m[1] for m in ys[:4]] == [0, 5_000_000, 10_000_000, 5_000_000_000]
+    orig = {m[1]: m[4] for m in msgs(demo_log) if m[0] == "plant/y"}
+    assert ys[3][4] == orig[5_000_000_000]
