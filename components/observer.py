@@ -18,6 +18,9 @@ sample it holds, bit for bit, stamped with the truth's time.  Otherwise, each ti
    the first ``latency`` ticks);
 3. a published sample is dropped (nothing this tick) with probability ``dropout``.
 
+The observer measures whatever truth it holds each tick it runs: if the plant publishes less
+often than the observer steps, a held truth sample is measured again (fresh noise, same ``t``).
+
 Random numbers come from two numpy Generators (noise, dropouts) seeded once in ``reset`` from
 the runtime's ``self.seed`` and the ``seed`` param, so a run is reproducible and the noise
 sequence does not change when dropouts are switched on.

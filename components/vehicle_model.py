@@ -155,8 +155,8 @@ class VehicleParams:
     # wheels and tires
     r_wheel: float = 0.30           # [m] effective rolling radius # assumption
     i_wheel: float = 1.0            # [kg.m^2] spin inertia of one wheel (+ its drive line) # assumption
-    cx: float = 1.0e5               # [N] longitudinal slip stiffness per tire (dFx/dkappa) # assumption
-    cy: float = 5.0e4               # [N/rad] cornering stiffness per tire (axle 1e5) # assumption
+    cx: float = 1.0e5               # [N] longitudinal slip stiffness per tire at its static load (scales with Fz) # assumption
+    cy: float = 5.0e4               # [N/rad] cornering stiffness per tire at its static load (axle 1e5) # assumption
     sigma_x: float = 0.2            # [m] longitudinal relaxation length # assumption
     tire_damping: float = 2400.0    # [N.s/m] longitudinal carcass damping (wheel mode zeta ~0.5 at rest) # assumption
     kappa_relax: float = 0.15       # [-] slip at which the relaxation length has halved (sliding tire) # assumption
@@ -176,8 +176,8 @@ class VehicleParams:
     mu: float = 1.0                 # [-] road friction coefficient (1 dry, 0.7 wet, 0.3 snow)
     # drive line and brakes
     brake_front_share: float = 0.6  # [-] share of the brake torque on the front axle # assumption
-    omega_eps: float = 2.0          # [rad/s] spin below which brake / rolling torque fade (regularisation)
-    v_min_slip: float = 1.0         # [m/s] speed floor in the slip-angle denominator (low-speed guard)
+    omega_eps: float = 2.0          # [rad/s] spin below which brake / rolling torque fade (regularisation) # numerical choice
+    v_min_slip: float = 1.0         # [m/s] speed floor in the slip-angle denominator (low-speed guard) # numerical choice
     # actuators (applied inside vehicle_step)
     delta_max: float = 0.6          # [rad] road-wheel steer range +/- # assumption
     delta_rate_max: float = 1.0     # [rad/s] road-wheel steer rate limit # assumption
