@@ -56,7 +56,7 @@ class AlgebraicEstimator(Component):
 
     @dataclass(frozen=True)
     class Params:
-        tau_long: float = 0.1  # [s] window of the nu = 1 estimator (the speed loop tolerates 0.25)
+        tau_long: float = 0.05  # [s] window of the nu = 1 estimator (the speed loop tolerates 0.25)
         tau_lat: float = 0.025  # [s] window of the nu = 2 estimator (noise gain vs lag: notes)
         alpha_long: float = 1.5  # [m/s^2 per kN.m] must equal the controller's
         alpha_lat: float = 1.95  # [m/s^2 per deg] must equal the controller's

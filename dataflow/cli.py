@@ -63,7 +63,7 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
     paused = bool(getattr(args, "paused", False))
 
     def started(run_id: str) -> None:
-        if control or paused or not single:
+        if control or paused or sys.stderr.isatty():
             print(f"run {run_id} started ({'paused; ' if paused else ''}`dataflow ctl {run_id} "
                   "pause|resume|step|seek T|speed X`)", file=sys.stderr, flush=True)
     if single:

@@ -91,3 +91,84 @@ def test_bad_inputs():
     t = np.arange(0.0, 1.0, TS)
     ref = rebuild_reference(t, np.zeros_like(t), np.ones_like(t))
     assert np.all(ref.kappa == 0.0) and np.all(ref.x == 0.0)
+
+
+# ----------------------------------------------------------------------------- the component
+
+def _write_drive(path, topic="vehicle/state", R=50.0, V=20.0, T=3.0):
+    """An MCAP log of a steady circle drive, as the recorder writes it (ros2msg schema, CDR)."""
+    from mcap.writer import Writer
+
+    from components.msgs import VehicleState
+
+    w = V / R
+    x0, y0, yaw0 = 10.0, 5.0, 0.4
+    with open(path, "wb") as f:
+        wr = Writer(f)
+        wr.start(profile="ros2", library="test")
+        sid = wr.register_schema(name=VehicleState.schema_name, encoding="ros2msg",
+                                 data=VehicleState.schema_text.encode())
+        cid = wr.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        for k in range(int(round(T / TS)) + 1):
+            t = k * TS
+            psi = yaw0 + w * t
+            x = x0 + R * (math.sin(psi) - math.sin(yaw0))
+            y = y0 - R * (math.cos(psi) - math.cos(yaw0))
+            m = VehicleState(x=x, y=y, yaw=psi, vx=V, ay=V * V / R, yaw_rate=w, speed=V,
+                             course=psi, torque=123.0, steer=0.01)
+            wr.add_message(cid, log_time=k * 5_000_000, data=m.to_bytes(),
+                           publish_time=k * 5_000_000, sequence=k)
+        wr.finish()
+    return x0, y0, yaw0, w
+
+
+def test_recorded_reference_component(tmp_path):
+    from dataflow.testing import Harness
+
+    from components.reference import RecordedReference
+
+    log = tmp_path / "drive.mcap"
+    R, V = 50.0, 20.0
+    x0, y0, yaw0, w = _write_drive(log, R=R, V=V)
+    # a relative source resolves against the graph file's folder (base_dir)
+    h = Harness(RecordedReference, params={"source": "drive.mcap"}, base_dir=tmp_path)
+    outs = [h.step()["target"] for _ in range(400)]
+    for k in (0, 100, 399):
+        o, t = outs[k], k * TS
+        psi = yaw0 + w * t
+        assert o.valid
+        assert o.psi == pytest.approx(psi, abs=1e-9)
+        assert o.x == pytest.approx(x0 + R * (math.sin(psi) - math.sin(yaw0)), abs=1e-4)
+        assert o.y == pytest.approx(y0 - R * (math.cos(psi) - math.cos(yaw0)), abs=1e-4)
+        assert o.v == V and o.kappa == pytest.approx(1 / R) and o.dpsi == pytest.approx(w)
+        assert o.x_rec == pytest.approx(o.x, abs=1e-4) and o.torque_rec == 123.0
+        assert o.r == pytest.approx(w) and o.dr == pytest.approx(0.0, abs=1e-9)
+    # time offset, and beyond the end of the recording
+    h = Harness(RecordedReference, params={"source": str(log), "time_offset": -2.9})
+    h.step()
+    assert h.step()["target"].valid
+    for _ in range(30):
+        last = h.step()["target"]
+    assert not last.valid and last.s == pytest.approx(V * 3.0)
+
+
+def test_recorded_reference_errors(tmp_path):
+    from dataflow.testing import Harness
+
+    from components.reference import RecordedReference
+
+    with pytest.raises(FileNotFoundError):
+        Harness(RecordedReference, params={"source": str(tmp_path / "none.mcap")})
+    log = tmp_path / "drive.mcap"
+    _write_drive(log, topic="observer/state")
+    with pytest.raises(Exception, match="vehicle/state"):
+        Harness(RecordedReference, params={"source": str(log)})
+    h = Harness(RecordedReference, params={"source": str(log), "topic": "observer/state",
+                                           "origin": "zero"})
+    o = h.step()["target"]
+    assert o.x == 0.0 and o.y == 0.0 and o.psi == 0.0
+    from dataflow import ParamError
+    with pytest.raises(ParamError):
+        Harness(RecordedReference, params={"source": str(log), "origin": "nowhere"})
+    with pytest.raises(ParamError):
+        Harness(RecordedReference, params={})
