@@ -87,7 +87,12 @@ class MFCLongitudinal:
 
 @dataclass(frozen=True)
 class MFCLateral:
-    """iPD on e_y; alpha [m/s^2 per deg]; s^2 + kd s + kp (paper: wn 1.38 rad/s, zeta 0.18)."""
+    """iPD on e_y; alpha [m/s^2 per deg]; s^2 + kd s + kp (paper: wn 1.38 rad/s, zeta 0.18).
+
+    Measured on the 10-DoF plant at mu = 1: the paper's alpha 1.95 follows the ~0.66 g drive
+    within 12 cm but loses the ~0.83 g ("hard") drive near the grip limit; alpha 1.0 follows
+    both (6 cm / 18 cm against the rebuilt reference).
+    """
 
     alpha: float = MFC_LATERAL["alpha"]
     kp: float = MFC_LATERAL["kp"]  # [1/s^2]

@@ -11,11 +11,16 @@ state and the desired reference (e_y is computed exactly as the controller does,
 :func:`components.control.errors_of`), and the input held over [t_{k-1}, t_k]:
 
 - ``input_source: command`` (default): the controller's command that arrives here over a delay-1
-  edge, delayed by ``input_delay`` more ticks when the plant applies commands later than the
-  tick after they were computed (a plant fed over a delay-1 edge that integrates over its own tick
-  applies u_{k-1} over [t_k, t_{k+1}]: then ``input_delay: 1``);
+  edge, i.e. u_{k-1}, optionally delayed by ``input_delay`` more ticks;
 - ``input_source: measured``: the applied actuator values that the state reports (``torque``,
   ``steer`` fields of ``VehicleState``: after the plant's clipping and rate limits).
+
+Alignment note: ``Vehicle10DoF`` publishes its state, then integrates over its tick with the
+command it holds (u_{k-1} over [t_k, t_{k+1}]), so the input truly held over [t_{k-1}, t_k] is
+u_{k-2} (``input_delay: 1``, or ``input_source: measured``).  Measured on the 10-DoF plant over
+the 1.3 km drive at mu = 1 (tau_lat 25 ms, paper gains): the default (u_{k-1}) gave 11.6 cm of
+lateral error, the aligned choices 15.8 cm: the one-tick lead of the default acts like a
+prediction over the loop's transport delay.  The default stays; both are available.
 
 The alphas must be the controller's (the controller checks and fails on a mismatch).
 """

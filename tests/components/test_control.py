@@ -391,3 +391,40 @@ def test_flatness_tracks_on_the_nominal_model_at_200hz():
     # the zero-order hold leaves an O(Ts) residual (a few 1e-3 of the initial error on z2)
     assert errs[-400:, 0].max() < 1e-3 * errs[0, 0]
     assert errs[-400:, 1].max() < 5e-3 * errs[0, 1]
+
+
+def _ipd_noisy(tau, noise, T=20.0, alpha=1.95, kp=1.9, kd=0.5, seed=0):
+    """iPD on z'' = F(t) + alpha u with white noise on the measured z: (RMS error, RMS du)."""
+    rng = np.random.default_rng(seed)
+    G1 = lambda t: -3 / 0.4 * np.cos(0.4 * t) + t  # noqa: E731
+    G2 = lambda t: -3 / 0.16 * np.sin(0.4 * t) + t * t / 2  # noqa: E731
+    est = RecursiveFEstimator(2, TS, tau, alpha)
+    z = dz = 0.0
+    u_prev, es, us = None, [], []
+    for k in range(int(T / TS)):
+        t = k * TS
+        zm = z + noise * rng.normal()
+        f = est.update(zm, u_prev)
+        u = ipd_control(0.0 if f is None else f, 0.0, zm, dz, alpha, kp, kd)
+        es.append(z)
+        us.append(u)
+        t1 = t + TS
+        z = z + dz * TS + (G2(t1) - G2(t) - G1(t) * TS) + 0.5 * alpha * TS * TS * u
+        dz = dz + G1(t1) - G1(t) + alpha * TS * u
+        u_prev = u
+    es, us = np.array(es[len(es) // 3:]), np.array(us[len(us) // 3:])
+    return float(np.sqrt(np.mean(es**2))), float(np.sqrt(np.mean(np.diff(us) ** 2)))
+
+
+def test_window_trade_off_lag_against_noise():
+    # lag: noise-free tracking error grows about linearly with tau (dF/dt tau / (2 Kp))
+    taus = (0.025, 0.05, 0.1, 0.25)
+    lag = [_ipd_noisy(t, 0.0)[0] for t in taus]
+    assert all(a < b for a, b in zip(lag, lag[1:]))
+    assert lag[-1] / lag[0] == pytest.approx(10.0, rel=0.3)
+    # noise: with 1 cm of white noise on z the input chatter falls steeply with tau (at least as
+    # fast as the estimator's noise gain, 2.7e3 -> 534 from N = 5 to N = 20 ... )
+    chatter = [_ipd_noisy(t, 0.01)[1] for t in taus]
+    assert all(a > b for a, b in zip(chatter, chatter[1:]))
+    from components.estimation import noise_gain
+    assert chatter[0] / chatter[2] > 0.8 * noise_gain(0.025, TS, 2) / noise_gain(0.1, TS, 2)
