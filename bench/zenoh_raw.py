@@ -59,39 +59,31 @@ RT_HANDOVER = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app),
 RT_ONE = ("(app: (worker_threads: 1), rx: (worker_threads: 1), tx: (worker_threads: 1), "
           "acc: (worker_threads: 1), net: (worker_threads: 1))")
 
-BASE = Variant("base")
+BASE = Variant("base")      # publisher.put, plain-function callbacks, 64 B, default transport
+# Lowest-latency combination found (see bench/_study_notes.md for its caveats).
+RECOMMENDED = Variant("lowlat+handover", config=LOWLAT, env={"ZENOH_RUNTIME": RT_HANDOVER})
 VARIANTS: list[Variant] = [
-    BASE,                                                    # publisher.put, callback, 64 B
-    Variant("session_put", echo_put="session"),              # (a)
-    Variant("express", express=True),                        # (b)
-    Variant("fifo_recv", handler="fifo"),                    # (c)
+    BASE,
+    Variant("session_put", echo_put="session"),              # (a) Session.put vs Publisher.put
+    Variant("express", express=True),                        # (b) express=True
+    Variant("fifo_recv", handler="fifo"),                    # (c) FifoChannel + recv()
     Variant("direct_callback", handler="direct"),            # (c') Callback(indirect=False)
-    Variant("pin_same_core", pin="same"),                    # (d)
-    Variant("pin_split_cores", pin="split"),                 # (d')
-    Variant("payload_1KiB", payload=1024),                   # (e)
-    Variant("lowlatency", config=LOWLAT),                    # config keys
+    Variant("pin_same_core", pin="same"),                    # (d) both on cpu 0
+    Variant("pin_split_cores", pin="split"),                 # (d') cpu 0 / cpu 1
+    Variant("payload_1KiB", payload=1024),                   # (e) 1 KiB vs 64 B
+    Variant("lowlatency", config=LOWLAT),                    # config keys, one at a time
     Variant("qos_off", config=NOQOS),
     Variant("batching_off", config=NOBATCH),
     Variant("rt_handover", env={"ZENOH_RUNTIME": RT_HANDOVER}),
     Variant("rt_one_thread_each", env={"ZENOH_RUNTIME": RT_ONE}),
-    Variant("lowlat+express", express=True, config=LOWLAT),
-    Variant("lowlat+express+fifo", express=True, config=LOWLAT, handler="fifo"),
-    Variant("lowlat+express+pin_same", express=True, config=LOWLAT, pin="same"),
-    Variant("lowlat+handover", config=LOWLAT, env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+handover+express", express=True, config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("handover+pin_same", pin="same", env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+handover+pin_same", pin="same", config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+handover+pin_split", pin="split", config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+direct", handler="direct", config=LOWLAT),
-    Variant("lowlat+handover+direct", handler="direct", config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+handover+fifo", handler="fifo", config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
-    Variant("lowlat+handover+direct+pin_same", handler="direct", pin="same", config=LOWLAT,
-            env={"ZENOH_RUNTIME": RT_HANDOVER}),
+    Variant("lowlat+express", express=True, config=LOWLAT),  # combinations
+    RECOMMENDED,
+    replace(RECOMMENDED, name="lowlat+handover+express", express=True),
+    replace(RECOMMENDED, name="lowlat+handover+fifo", handler="fifo"),
+    replace(RECOMMENDED, name="lowlat+handover+direct", handler="direct"),
+    replace(RECOMMENDED, name="lowlat+handover+1KiB", payload=1024),
+    replace(RECOMMENDED, name="lowlat+handover+pin_same", pin="same"),
+    replace(RECOMMENDED, name="lowlat+handover+pin_split", pin="split"),
 ]
 
 
@@ -368,7 +360,9 @@ def run_variant(v: Variant, n: int = 2000, warmup: int = 200) -> dict:
 
 
 def run_raw_roundtrip(n: int = 2000, warmup: int = 200, variant: Variant | None = None) -> dict:
-    """Baseline raw zenoh round trip (or the given variant): the JSON dict main() prints."""
+    """Baseline raw zenoh round trip (or the given variant, e.g. RECOMMENDED), as the dict
+    main() prints last: {"raw_zenoh_roundtrip_us": median, "p90": .., "p99": .., "n": ..}.
+    Takes about 1 s for n=2000 (two spawned processes)."""
     st = run_variant(variant or BASE, n=n, warmup=warmup)
     return {"raw_zenoh_roundtrip_us": round(st["median"], 1), "p90": round(st["p90"], 1),
             "p99": round(st["p99"], 1), "n": st["n"]}
@@ -381,8 +375,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats of each variant")
     ap.add_argument("--only", default="", help="comma-separated variant names")
     ap.add_argument("--quick", action="store_true", help="baseline only, 1 repeat")
+    ap.add_argument("--list", action="store_true", help="list variant names and exit")
+    ap.add_argument("--pin", choices=["none", "same", "split"], default=None,
+                    help="force this CPU pinning on every variant (a controlled comparison: "
+                         "unpinned results are bimodal, fast when the scheduler happens to put "
+                         "both processes on one core)")
     args = ap.parse_args(argv)
 
+    if args.list:
+        for v in VARIANTS:
+            print(v.name)
+        return 0
     variants = VARIANTS
     if args.quick:
         variants, args.repeats = [BASE], 1
@@ -393,6 +396,10 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             ap.error(f"unknown variant(s): {sorted(unknown)}; known: {[v.name for v in VARIANTS]}")
 
+    if args.pin is not None:
+        variants = [replace(v, pin=args.pin) for v in variants
+                    if v.pin == "none" or v.pin == args.pin]
+        variants = list({v.name: v for v in variants}.values())
     per: dict[str, list[dict]] = {v.name: [] for v in variants}
     load0 = _load()
     for r in range(args.repeats):                 # interleave so drift hits all variants alike
@@ -403,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"# {v.name} repeat {r}: FAILED {type(e).__name__}: {e}", file=sys.stderr)
 
     print(f"zenoh {_zenoh_version()}  cpus={os.cpu_count()}  n={args.n} warmup={args.warmup} "
-          f"repeats={args.repeats}  loadavg(1m) before={load0} after={_load()}")
+          f"repeats={args.repeats}  pin={args.pin or 'per variant'}  "
+          f"loadavg(1m) before={load0} after={_load()}")
     print("(round trip in microseconds; median over runs of each run's median / p10 / p90 / p99;"
           " noisy when other processes use the cores: compare variants within one run)")
     print(f"{'variant':26s} {'median':>8s} {'p10':>8s} {'p90':>8s} {'p99':>8s}  runs(medians)")

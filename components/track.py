@@ -170,8 +170,10 @@ class Track:
         """dv/ds of the profile [1/s] (finite differences on the grid)."""
         if self.v is None:
             raise ValueError("no speed profile")
-        g = np.gradient(self.v, self.s)
-        return np.interp(self._wrap(s), self.s, g)
+        cached = self.__dict__.get("_dv_ds")
+        if cached is None or cached[0] is not self.v:   # once per speed profile
+            cached = self.__dict__["_dv_ds"] = (self.v, np.gradient(self.v, self.s))
+        return np.interp(self._wrap(s), self.s, cached[1])
 
     @property
     def closure_error(self) -> float:

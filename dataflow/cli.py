@@ -150,6 +150,32 @@ def cmd_ctl(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Dispatch to the report function the logs' graph names (``report: module:function``);
+    dataflow itself knows nothing of what the signals mean."""
+    import importlib
+    import yaml
+    from .replay import graph_from_log
+    names = set()
+    for log in args.logs:
+        text, _, _ = graph_from_log(log)
+        try:
+            names.add((yaml.safe_load(text) or {}).get("report"))
+        except yaml.YAMLError:
+            names.add(None)
+    target = args.using or (names.pop() if len(names) == 1 else None)
+    if target is None:
+        why = "name none" if names in ({None}, set()) else f"name different ones ({', '.join(map(str, names))})"
+        return _fail(f"the logs' graphs {why} under `report:`; pass --using module:function")
+    mod_name, _, fn_name = target.partition(":")
+    try:
+        fn = getattr(importlib.import_module(mod_name), fn_name)
+    except (ImportError, AttributeError) as exc:
+        return _fail(f"report {target!r}: {exc}")
+    return int(fn([pathlib.Path(p) for p in args.logs], out=pathlib.Path(args.out) if args.out else None,
+                  as_json=args.json) or 0)
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from .log import log_info
     info = log_info(args.log)
@@ -252,6 +278,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", nargs="+", metavar="SIGNAL=VALUE", help="absolute tolerance per signal pattern")
     p.add_argument("--json", action="store_true", help="last line: a JSON list, one object per signal")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("report", help="the report the logs' graph names (report: module:function)")
+    p.add_argument("logs", nargs="+")
+    p.add_argument("--out", metavar="DIR", help="where figures and tables go")
+    p.add_argument("--json", action="store_true", help="last line of stdout: a JSON list, one object per log")
+    p.add_argument("--using", metavar="MODULE:FUNCTION", help="the report function (default: from the logs)")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("recover", help="rebuild a valid log from a damaged one")
     p.add_argument("broken")

@@ -1,0 +1,41 @@
+# The SIL platform of the paper, level 1: model-free control (iP on speed, iPD on the lateral
+# deviation) of the 10-DoF plant along the reference rebuilt from a recorded drive.
+#   dataflow run graphs/sil.yaml [--set vehicle.mu=0.7]    ->  logs/sil-mfc-<time>.mcap
+#   dataflow report logs/sil-mfc-*.mcap
+name: sil-mfc
+clock: {period: 5ms, duration: 53s, mode: sim}     # 200 Hz control, one lap of the test track
+record: {topics: ["*"], process: logger}
+report: components.report:report
+components:
+  reference:
+    type: components.reference:RecordedReference
+    params: {source: ../data/reference_drive.mcap, topic: vehicle/state}
+    process: control
+  vehicle:
+    type: components.vehicle:Vehicle10DoF
+    params: {mu: 1.0, substeps: 5, vx0: 26.38940454921746}   # starts where the recorded drive starts
+    inputs:
+      command: {from: controller/command, delay: 1}
+    process: sim
+  observer:
+    type: components.observer:Observer
+    inputs: {truth: vehicle/state}
+    process: sim
+  estimator:
+    type: components.estimator:AlgebraicEstimator
+    params: {tau_long: 0.05, tau_lat: 0.025, alpha_long: 1.5, alpha_lat: 1.95}
+    inputs:
+      measured: observer/state
+      desired: reference/target
+      command: {from: controller/command, delay: 1}
+    process: control
+  controller:
+    type: components.controllers:ModelFreeController
+    params:
+      longitudinal: {alpha: 1.5, kp: 2.0}
+      lateral: {alpha: 1.95, kp: 1.9, kd: 0.5}
+    inputs:
+      measured: observer/state
+      desired: reference/target
+      f: estimator/f
+    process: control

@@ -1,0 +1,29 @@
+# The SIL platform of the paper, level 1: flatness-based control (flat outputs V_x and m L_f V_y - I_z r on a nominal
+# 3-DoF bicycle with linear tires) of the 10-DoF plant along the reference rebuilt from a recorded drive.
+#   dataflow run graphs/sil_flat.yaml [--set vehicle.mu=0.7]    ->  logs/sil-flat-<time>.mcap
+#   dataflow report logs/sil-flat-*.mcap
+name: sil-flat
+clock: {period: 5ms, duration: 53s, mode: sim}     # 200 Hz control, one lap of the test track
+record: {topics: ["*"], process: logger}
+report: components.report:report
+components:
+  reference:
+    type: components.reference:RecordedReference
+    params: {source: ../data/reference_drive.mcap, topic: vehicle/state}
+    process: control
+  vehicle:
+    type: components.vehicle:Vehicle10DoF
+    params: {mu: 1.0, substeps: 5, vx0: 26.38940454921746}   # starts where the recorded drive starts
+    inputs:
+      command: {from: controller/command, delay: 1}
+    process: sim
+  observer:
+    type: components.observer:Observer
+    inputs: {truth: vehicle/state}
+    process: sim
+  controller:
+    type: components.controllers:FlatnessController   # poles: see its docstring
+    inputs:
+      measured: observer/state
+      desired: reference/target
+    process: control

@@ -1,0 +1,29 @@
+# The SIL platform of the paper, level 1: PID control (speed and lateral deviation, filtered derivative,
+# anti-windup) of the 10-DoF plant along the reference rebuilt from a recorded drive.
+#   dataflow run graphs/sil_pid.yaml [--set vehicle.mu=0.7]    ->  logs/sil-pid-<time>.mcap
+#   dataflow report logs/sil-pid-*.mcap
+name: sil-pid
+clock: {period: 5ms, duration: 53s, mode: sim}     # 200 Hz control, one lap of the test track
+record: {topics: ["*"], process: logger}
+report: components.report:report
+components:
+  reference:
+    type: components.reference:RecordedReference
+    params: {source: ../data/reference_drive.mcap, topic: vehicle/state}
+    process: control
+  vehicle:
+    type: components.vehicle:Vehicle10DoF
+    params: {mu: 1.0, substeps: 5, vx0: 26.38940454921746}   # starts where the recorded drive starts
+    inputs:
+      command: {from: controller/command, delay: 1}
+    process: sim
+  observer:
+    type: components.observer:Observer
+    inputs: {truth: vehicle/state}
+    process: sim
+  controller:
+    type: components.controllers:PIDController     # gains: retuned baseline (see its docstring)
+    inputs:
+      measured: observer/state
+      desired: reference/target
+    process: control
