@@ -141,6 +141,8 @@ class ModelFreeController(_Tracker):
         lateral: MFCLateral = field(default_factory=MFCLateral)
         limits: Limits = field(default_factory=Limits)
 
+    kind = "mfc"   # recorded in the log's metadata (``dataflow.run`` controller) for reports
+
     f = Input(FEstimate, doc="F1, F2 from the algebraic estimator (no delay)")
 
     def step(self, now, inputs):
@@ -199,6 +201,8 @@ class PIDController(_Tracker):
 
     with a first-order filter on the derivative and anti-windup at the output limits.
     """
+
+    kind = "pid"
 
     @dataclass(frozen=True)
     class Params:
@@ -259,6 +263,8 @@ class FlatnessController(_Tracker):
     the C_f delta^2 term folded into the torque).  As in the paper, no position feedback: the
     lateral deviation is not a controlled output of this controller.
     """
+
+    kind = "flat"
 
     @dataclass(frozen=True)
     class Params:

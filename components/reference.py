@@ -106,9 +106,22 @@ class ReferenceTrajectory:
 
     def at(self, t: float) -> dict[str, float]:
         """Values at time t [s] (linear interpolation; held at the ends; 'valid' says which)."""
-        out = {name: float(np.interp(t, self.t, getattr(self, name)))
-               for name in _SIGNALS}
-        out["valid"] = bool(self.t[0] <= t <= self.t[-1])
+        table = self.__dict__.get("_table")
+        if table is None:   # one (n, signals) array: one interpolation weight for all signals
+            table = self.__dict__["_table"] = np.column_stack([getattr(self, n) for n in _SIGNALS])
+        tt = self.t
+        n = len(tt)
+        if t <= tt[0]:
+            row = table[0]
+        elif t >= tt[-1]:
+            row = table[-1]
+        else:
+            i = int(np.searchsorted(tt, t, side="right")) - 1
+            i = min(max(i, 0), n - 2)
+            w = (t - tt[i]) / (tt[i + 1] - tt[i])
+            row = table[i] if w == 0.0 else table[i] + w * (table[i + 1] - table[i])
+        out = dict(zip(_SIGNALS, row.tolist()))
+        out["valid"] = bool(tt[0] <= t <= tt[-1])
         return out
 
 

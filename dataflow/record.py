@@ -55,7 +55,7 @@ class Recorder(Component):
         self.info = info
 
     def setup(self) -> None:
-        from mcap.writer import CompressionType, Writer
+        from .mcap_writer import McapWriter
         path = self.params.path
         if path is None:
             raise ValueError("recorder: no output path")
@@ -64,9 +64,8 @@ class Recorder(Component):
         # unbuffered: each chunk reaches the file when the writer finishes it, so a killed
         # process loses at most the chunk being built (see `dataflow recover`)
         self._file = open(path, "wb", buffering=0)
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-        w = Writer(self._file, chunk_size=self.params.chunk_size, compression=comp[self.params.compression])
-        w.start(profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip())
+        w = McapWriter(self._file, chunk_size=self.params.chunk_size, compression=self.params.compression,
+                       profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip())
         self.writer = w
         schemas: dict[str, int] = {}
         topics: dict[str, type[Message]] = {t: m for t, m in self.info.get("topics", {}).items()

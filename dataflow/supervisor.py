@@ -39,6 +39,7 @@ class _State:
         self.error: str | None = None
         self.error_component: str | None = None
         self.lost: list[tuple[str, str]] = []
+        self.fail_tick: int | None = None
 
 
 def _describe_exit(code: int | None) -> str:
@@ -95,6 +96,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
             if st.error is None:
                 st.error = msg.get("message") or "worker failed"
                 st.error_component = msg.get("component")
+                st.fail_tick = msg.get("tick")
             st.cv.notify_all()
 
     def on_live(zs) -> None:
@@ -233,7 +235,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                                overruns=clock.overruns.count, worst_overrun_ms=clock.overruns.worst_ns / 1e6,
                                error=error, processes=len(procs))
             try:
-                stop_pub.put(json.dumps({"status": status, "summary": result.summary()}).encode())
+                stop_pub.put(json.dumps({"status": status, "summary": result.summary(),
+                                         "fail_tick": st.fail_tick}).encode())
             except Exception:
                 pass
             _reap(workers, timeout=10.0)

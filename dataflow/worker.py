@@ -68,6 +68,7 @@ class Worker:
         self.failed = False       # an error was reported
         self.stopped = False      # no more steps (tearing down)
         self.drain = False        # the run was aborted: let the recorder catch up first
+        self.fail_tick: int | None = None   # the tick a component failed at, when known
         self.set_up: list = []
         self.session = None
         self.types = self.graph.topics
@@ -149,6 +150,8 @@ class Worker:
                     rec.run_event("summary", msg["summary"])
                 if msg.get("status") != "completed":
                     self.drain = True
+                    if msg.get("fail_tick") is not None:
+                        self.fail_tick = int(msg["fail_tick"])
                     if not self.failed and msg.get("status") == "failed":
                         self.exit_code = EXIT_FAILED
             self.finished.set()
@@ -180,7 +183,7 @@ class Worker:
         try:
             self.ex.run_ready(self.horizon)
         except StepError as exc:
-            self.fail(exc.component, str(exc))
+            self.fail(exc.component, str(exc), tick=exc.tick)
             return
         p = self.ex.progress
         if p >= self.reported + self.report_every or (p == self.n_ticks - 1 and p > self.reported):
@@ -190,33 +193,43 @@ class Worker:
     def _fail_exc(self, exc: BaseException) -> None:
         self.fail(None, f"{type(exc).__name__}: {exc}", tb=traceback.format_exc())
 
-    def fail(self, component: str | None, message: str, tb: str | None = None) -> None:
+    def fail(self, component: str | None, message: str, tb: str | None = None, tick: int | None = None) -> None:
         with self.lock:
             if self.failed:
                 return
             self.failed = True
             self.drain = True
+            self.fail_tick = tick if self.fail_tick is None else min(self.fail_tick, tick or self.fail_tick)
             self.exit_code = EXIT_FAILED
         if tb:
             sys.stderr.write(tb)
         try:
             self._error_pub.put(json.dumps({"process": self.process, "component": component,
-                                            "message": message}).encode())
+                                            "message": message, "tick": tick}).encode())
         finally:
             self.finished.set()
 
-    def _drain(self, quiet_s: float = 0.2, limit_s: float = 3.0) -> None:
-        """The run was aborted: keep stepping while samples still come in (so the log holds every
-        tick completed before the failure), until nothing moved for ``quiet_s``."""
+    def _drain(self, limit_s: float = 10.0) -> None:
+        """The run was aborted: keep stepping while samples still come in, so the log holds every
+        tick completed before the failure: when the failing tick is known, until the recorder has
+        reached it; otherwise (a killed worker) until nothing moved for a while."""
         from .clock import monotonic_ns
-        end = monotonic_ns() + int(limit_s * 1e9)
-        while monotonic_ns() < end:
+        rec = next(n for n in self.nodes if n.name == RECORDER)
+        patience = 1_000_000_000 if self.fail_tick is not None else 300_000_000   # [ns] without progress
+        now = monotonic_ns()
+        end, last_move = now + int(limit_s * 1e9), now
+        while now < end:
             with self.lock:
-                before = [n.next_tick for n in self.nodes]
-            self.quiet.wait(quiet_s)
-            with self.lock:
-                if [n.next_tick for n in self.nodes] == before:
+                if self.fail_tick is not None and rec.next_tick >= self.fail_tick:
                     return
+                before = [n.next_tick for n in self.nodes]
+            self.quiet.wait(0.02)
+            now = monotonic_ns()
+            with self.lock:
+                if [n.next_tick for n in self.nodes] != before:
+                    last_move = now
+            if now - last_move > patience:
+                return
 
     def run(self) -> int:
         lt = None

@@ -1,0 +1,212 @@
+"""A lean MCAP writer for the recorder's hot path.
+
+The ``mcap`` package's writer builds a record object and walks a generic builder per message
+(about 4 us a message here, a third of a single-process SIL tick).  This one appends each
+message to the chunk buffer with one ``struct`` call and writes the same format: chunked
+(zstd, lz4 or none), with message indexes, a summary section (schemas, channels, statistics,
+chunk and metadata indexes, summary offsets) and CRCs, as the MCAP specification lays it out.
+Files are read back by the ``mcap`` package's reader in the tests.  Schemas and channels go into
+the data section before any chunk, so a file cut short still says what its messages are.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import BinaryIO
+
+__all__ = ["McapWriter"]
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
+OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
+
+_MSG = struct.Struct("<BQHIQQ")       # opcode, length, channel, sequence, log_time, publish_time
+_REC = struct.Struct("<BQ")
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+
+
+def _str(s: str) -> bytes:
+    b = s.encode()
+    return _U32.pack(len(b)) + b
+
+
+def _bytes(b: bytes) -> bytes:
+    return _U32.pack(len(b)) + b
+
+
+def _map_ss(d: dict[str, str]) -> bytes:
+    body = b"".join(_str(k) + _str(v) for k, v in sorted(d.items()))
+    return _U32.pack(len(body)) + body
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return _REC.pack(op, len(body)) + body
+
+
+class McapWriter:
+    """Write an MCAP file to a binary stream (call :meth:`finish` to write the summary)."""
+
+    def __init__(self, stream: BinaryIO, *, chunk_size: int = 1 << 20, compression: str = "zstd",
+                 profile: str = "", library: str = "dataflow"):
+        if compression not in ("zstd", "lz4", "none"):
+            raise ValueError(f"unknown compression {compression!r}")
+        self.f = stream
+        self.chunk_size = chunk_size
+        self.compression = "" if compression == "none" else compression
+        if compression == "zstd":
+            import zstandard
+            self._compress = zstandard.ZstdCompressor(level=3).compress
+        elif compression == "lz4":
+            import lz4.frame
+            self._compress = lz4.frame.compress
+        else:
+            self._compress = None
+        self.pos = 0
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._counts: dict[int, int] = {}
+        self._n_schemas = 0
+        self._channel_ids: list[int] = []
+        self._n_metadata = 0
+        self._n_chunks = 0
+        self._n_messages = 0
+        self._t0: int | None = None
+        self._t1 = 0
+        self._buf = bytearray()
+        self._index: dict[int, list[int]] = {}
+        self._c0: int | None = None
+        self._c1 = 0
+        self._crc = 0
+        self._finished = False
+        self._write(MAGIC)
+        self._write(_record(OP_HEADER, _str(profile) + _str(library)))
+
+    def _write(self, b: bytes) -> None:
+        self.f.write(b)
+        self._crc = zlib.crc32(b, self._crc)
+        self.pos += len(b)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self._n_schemas += 1
+        sid = self._n_schemas
+        rec = _record(OP_SCHEMA, _U16.pack(sid) + _str(name) + _str(encoding) + _bytes(data))
+        self._schemas.append(rec)
+        self._write(rec)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        cid = len(self._channel_ids)
+        self._channel_ids.append(cid)
+        rec = _record(OP_CHANNEL, _U16.pack(cid) + _U16.pack(schema_id) + _str(topic) + _str(message_encoding)
+                      + _map_ss(metadata or {}))
+        self._channels.append(rec)
+        self._counts[cid] = 0
+        self._write(rec)
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        buf = self._buf
+        idx = self._index.get(channel_id)
+        if idx is None:
+            idx = self._index[channel_id] = []
+        idx.append(log_time)
+        idx.append(len(buf))
+        buf += _MSG.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, publish_time)
+        buf += data
+        if self._c0 is None or log_time < self._c0:
+            self._c0 = log_time
+        if log_time > self._c1:
+            self._c1 = log_time
+        if len(buf) >= self.chunk_size:
+            self._flush_chunk()
+
+    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        self._flush_chunk()
+        rec = _record(OP_METADATA, _str(name) + _map_ss(metadata))
+        self._metadata_indexes.append(_record(OP_METADATA_INDEX, _U64.pack(self.pos) + _U64.pack(len(rec))
+                                              + _str(name)))
+        self._n_metadata += 1
+        self._write(rec)
+
+    def _flush_chunk(self) -> None:
+        buf = self._buf
+        if not buf:
+            return
+        raw = bytes(buf)
+        data = self._compress(raw) if self._compress else raw
+        c0, c1 = self._c0 or 0, self._c1
+        body = (_U64.pack(c0) + _U64.pack(c1) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
+                + _str(self.compression) + _U64.pack(len(data)))
+        chunk_start = self.pos
+        # header and records written separately: no copy of the compressed data
+        head = _REC.pack(OP_CHUNK, len(body) + len(data)) + body
+        self._write(head)
+        self._write(data)
+        chunk_len = self.pos - chunk_start
+        idx_start = self.pos
+        offsets = []
+        for cid in sorted(self._index):
+            entries = self._index[cid]
+            n = len(entries) // 2
+            self._counts[cid] += n
+            self._n_messages += n
+            arr = struct.pack(f"<{len(entries)}Q", *entries)
+            offsets.append((cid, self.pos))
+            self._write(_record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(arr)) + arr))
+        idx_len = self.pos - idx_start
+        offs = b"".join(_U16.pack(c) + _U64.pack(o) for c, o in offsets)
+        self._chunk_indexes.append(_record(OP_CHUNK_INDEX, _U64.pack(c0) + _U64.pack(c1) + _U64.pack(chunk_start)
+                                           + _U64.pack(chunk_len) + _U32.pack(len(offs)) + offs
+                                           + _U64.pack(idx_len) + _str(self.compression)
+                                           + _U64.pack(len(data)) + _U64.pack(len(raw))))
+        self._n_chunks += 1
+        if self._t0 is None or c0 < self._t0:
+            self._t0 = c0
+        self._t1 = max(self._t1, c1)
+        self._buf = bytearray()
+        self._index = {}
+        self._c0, self._c1 = None, 0
+
+    def finish(self) -> None:
+        if self._finished:
+            return
+        self._flush_chunk()
+        self._finished = True
+        self._write(_record(OP_DATA_END, _U32.pack(self._crc)))
+        summary_start = self.pos
+        scrc = 0
+        groups = []
+
+        def put(op_group: int, recs: list[bytes]) -> None:
+            nonlocal scrc
+            if not recs:
+                return
+            start = self.pos
+            for r in recs:
+                self.f.write(r)
+                scrc = zlib.crc32(r, scrc)
+                self.pos += len(r)
+            groups.append((op_group, start, self.pos - start))
+
+        counts = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in sorted(self._counts.items()))
+        stats = _record(OP_STATISTICS, _U64.pack(self._n_messages) + _U16.pack(self._n_schemas)
+                        + _U32.pack(len(self._channel_ids)) + _U32.pack(0) + _U32.pack(self._n_metadata)
+                        + _U32.pack(self._n_chunks) + _U64.pack(self._t0 or 0) + _U64.pack(self._t1)
+                        + _U32.pack(len(counts)) + counts)
+        put(OP_SCHEMA, self._schemas)
+        put(OP_CHANNEL, self._channels)
+        put(OP_STATISTICS, [stats])
+        put(OP_CHUNK_INDEX, self._chunk_indexes)
+        put(OP_METADATA_INDEX, self._metadata_indexes)
+        offset_start = self.pos
+        put(-1, [_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, s, n)) for op, s, n in list(groups)])
+        footer_head = _REC.pack(OP_FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(offset_start)
+        scrc = zlib.crc32(footer_head, scrc)
+        self.f.write(footer_head + _U32.pack(scrc) + MAGIC)
+        self.pos += len(footer_head) + 4 + len(MAGIC)
