@@ -33,7 +33,7 @@ def test_files_read_back_with_the_mcap_package(compression):
     assert [m.name for m in r.iter_metadata()] == ["dataflow.run", "dataflow.summary"]
     msgs = list(r.iter_messages(log_time_order=True))
     assert [m.sequence for _, ch, m in msgs if ch.topic == "a/x"] == list(range(3000))
-    assert msgs[1][2].publish_time == 7
+    assert (msgs[0][2].publish_time, msgs[1][2].publish_time) == (7, 0)
     # a time window is read through the chunk index
     win = list(r.iter_messages(starting_at=1_000_000, ending_before=1_100_000))
     assert len(win) == 100 + 34
