@@ -36,7 +36,7 @@ def test_files_read_back_with_the_mcap_package(compression):
     assert (msgs[0][2].publish_time, msgs[1][2].publish_time) == (7, 0)
     # a time window is read through the chunk index
     win = list(r.iter_messages(starting_at=1_000_000, ending_before=1_100_000))
-    assert len(win) == 100 + 34
+    assert len(win) == 100 + 33     # i = 1000..1099, and the multiples of 3 among them
     # every record, CRCs checked
     b.seek(0)
     assert sum(1 for _ in StreamReader(b, validate_crcs=True).records) > 4000
