@@ -41,6 +41,7 @@ PLANT_LOOP = """\
 name: loop
 clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
 record: false
+{cpus}
 components:
   setpoint: {{type: components.demo:Setpoint, process: plant}}
   plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}, process: plant}}
@@ -60,8 +61,11 @@ def _graph(text: str, **kw) -> object:
     return parse_graph(text.format(**kw), file="bench", base_dir=ROOT)
 
 
-def loop_hz(text: str, ticks: int, multi: bool) -> float:
-    g = _graph(text, ticks=ticks)
+PINNED = "cpus: {{plant: [0], controller: [0]}}"
+
+
+def loop_hz(text: str, ticks: int, multi: bool, cpus: str = "") -> float:
+    g = _graph(text, ticks=ticks, cpus=cpus.replace("{{", "{").replace("}}", "}"))
     r = (run_multi if multi else run_single)(g, progress=False)
     assert r.status == "completed", r.error
     return r.ticks / r.wall_s

@@ -9,6 +9,12 @@ a zenoh session, so it can be imported from bench/run.py safely.
     python bench/zenoh_raw.py              # all variants side by side, 3 interleaved repeats
     python bench/zenoh_raw.py --quick      # baseline only
     python bench/zenoh_raw.py --n 3000 --repeats 5 --only base,lowlatency
+    python bench/zenoh_raw.py --pin split  # controlled: every variant pinned cpu0/cpu1
+    python bench/zenoh_raw.py --list       # variant names
+
+Unpinned results are bimodal on a 2-core VM: about 45 us when the scheduler keeps both
+processes on one core, 180-230 us (default config) when they sit on different cores. Read
+bench/_study_notes.md for the measured table and the caveats of the lowlatency transport.
 
 Last line of stdout is one JSON object: {"raw_zenoh_roundtrip_us": median, "p90": .., "n": ..}
 (the baseline variant). Library use: ``run_raw_roundtrip(n=2000, warmup=200) -> dict``.

@@ -66,15 +66,26 @@ class Tracking(Message):
 
 @dataclass(frozen=True)
 class Limits:
-    """Output saturation in controller units (defaults: the plant's actuator ranges)."""
+    """Output saturation and rate limits in controller units (defaults: the plant's actuators).
+
+    The command is rate-limited from the controller's previous command (the first command is
+    not), so that, with the plant's own limits equal, the command is what the plant applies and
+    the F estimator, which reads the command, sees the applied input (a torque step that the
+    plant ramps at 50 kN.m/s otherwise reads as a jump of F and rings the speed loop).
+    A rate of 0 switches the controller-side rate limit off.
+    """
 
     torque_min: float = -8.0  # [kN.m]
     torque_max: float = 4.0  # [kN.m]
     steer_max: float = 34.0  # [deg] road-wheel (0.6 rad)
+    torque_rate_max: float = 50.0  # [kN.m/s] (plant: 5e4 N.m/s)
+    steer_rate_max: float = 57.29577951308232  # [deg/s] road-wheel (plant: 1 rad/s)
 
     def __post_init__(self):
         if not self.torque_min < self.torque_max or self.steer_max <= 0:
             raise ValueError("need torque_min < torque_max and steer_max > 0")
+        if self.torque_rate_max < 0 or self.steer_rate_max < 0:
+            raise ValueError("rate limits must be >= 0 (0: off)")
 
 
 @dataclass(frozen=True)
@@ -113,9 +124,29 @@ class _Tracker(Component):
     command = Output(Command)
     tracking = Output(Tracking)
 
-    def _out(self, u1, u2, lim, err, m, d, **diag):
+    _prev_cmd: tuple[float, float] | None = None   # last (torque [kN.m], steer [deg]) sent
+
+    def reset(self) -> None:
+        self._prev_cmd = None
+
+    def _limited(self, u1: float, u2: float, lim: Limits) -> tuple[float, float]:
+        """Range, then rate limits (from the previous command) in controller units."""
         t = saturate(u1, lim.torque_min, lim.torque_max)
         s = saturate(u2, -lim.steer_max, lim.steer_max)
+        prev = self._prev_cmd
+        if prev is not None:
+            ts = self.period_ns * 1e-9
+            if lim.torque_rate_max > 0:
+                r = lim.torque_rate_max * ts
+                t = saturate(t, prev[0] - r, prev[0] + r)
+            if lim.steer_rate_max > 0:
+                r = lim.steer_rate_max * ts
+                s = saturate(s, prev[1] - r, prev[1] + r)
+        self._prev_cmd = (t, s)
+        return t, s
+
+    def _out(self, u1, u2, lim, err, m, d, **diag):
+        t, s = self._limited(u1, u2, lim)
         torque, steer = to_command_units(t, s)
         return {
             "command": Command(torque=torque, steer=steer),
@@ -211,6 +242,7 @@ class PIDController(_Tracker):
         limits: Limits = field(default_factory=Limits)
 
     def reset(self) -> None:
+        super().reset()
         p = self.params
         ts = self.period_ns * 1e-9
         lo, la, lim = p.longitudinal, p.lateral, p.limits
@@ -282,6 +314,7 @@ class FlatnessController(_Tracker):
         self.ts = self.period_ns * 1e-9
 
     def reset(self) -> None:
+        super().reset()
         self.int_e1 = 0.0
         self.int_e2 = 0.0
 

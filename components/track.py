@@ -284,7 +284,7 @@ _SEGMENTS: list[Segment] | None = None
 
 #: Profiles: lateral limit, acceleration and braking limits [m/s^2], speed limits [m/s].
 VARIANTS = {
-    "normal": dict(ay_max=0.6 * G, ax_accel=2.0, ax_brake=4.0, v_max=30.0, v_min=15.0),
+    "normal": dict(ay_max=0.45 * G, ax_accel=2.0, ax_brake=4.0, v_max=30.0, v_min=12.0),
     "hard": dict(ay_max=0.8 * G, ax_accel=2.5, ax_brake=6.0, v_max=30.0, v_min=15.0),
 }
 

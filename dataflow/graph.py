@@ -26,7 +26,8 @@ __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "Rec
 
 RECORDER = "recorder"
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
-_TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host"}
+_TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host",
+             "cpus"}
 _CLOCK_KEYS = {"period", "duration", "mode", "speed", "window", "start"}
 _RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size"}
 _COMP_KEYS = {"type", "params", "inputs", "period", "process", "host", "description"}
@@ -106,6 +107,7 @@ class Graph:
     text: str                    # the YAML as run (after --set)
     data: dict                   # the plain data as run
     report: str | None = None
+    cpus: dict = dataclasses.field(default_factory=dict)   # process -> CPU list (affinity)
 
     @property
     def topics(self) -> dict[str, type]:
@@ -298,9 +300,32 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
     report = data.get("report")
     if report is not None and (not isinstance(report, str) or ":" not in report):
         raise ctx.err(("report",), f"expected module:function, got {report!r}")
+    cpus = _cpus(data.get("cpus"), specs, ctx)
     text_as_run = yaml.safe_dump(data, sort_keys=False) if parsed_sets else text
     return Graph(name=name, file=file, base_dir=base, seed=seed, clock=clock, record=record,
-                 components={n: specs[n] for n in order}, text=text_as_run, data=data, report=report)
+                 components={n: specs[n] for n in order}, text=text_as_run, data=data, report=report,
+                 cpus=cpus)
+
+
+def _cpus(raw: Any, specs: dict[str, ComponentSpec], ctx: _Ctx) -> dict[str, tuple[int, ...]]:
+    """``cpus: {process: [0, 1]}``: the CPUs each placement group's worker may run on."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ctx.err(("cpus",), "expected a mapping process: [cpu, ...]")
+    procs = {c.process for c in specs.values()}
+    import os
+    n = os.cpu_count() or 1
+    out = {}
+    for proc, v in raw.items():
+        if proc not in procs:
+            raise ctx.err(("cpus", proc), f"no process {proc!r} (processes: {', '.join(sorted(procs))})")
+        v = [v] if isinstance(v, int) and not isinstance(v, bool) else v
+        if (not isinstance(v, list) or not v
+                or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < n for c in v)):
+            raise ctx.err(("cpus", proc), f"expected CPU numbers between 0 and {n - 1}, got {v!r}")
+        out[proc] = tuple(v)
+    return out
 
 
 def _duration(v: Any, path: tuple, ctx: _Ctx, *, positive: bool = True) -> int:

@@ -24,7 +24,7 @@ from typing import Any
 from .clock import Clock, monotonic_ns
 from .graph import RECORDER, Graph
 from .runtime import Progress, RunResult, _Signals, new_run_id, recorder_info
-from .transport import ctl_key, free_port, live_key, open_session, publisher, ready_key
+from .transport import ctl_key, free_port, live_key, open_session, prepare_runtime_env, publisher, ready_key
 
 _Q = struct.Struct("<q")
 
@@ -144,11 +144,12 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         "listen": [f"tcp/{host}:{ports[proc]}"], "connect": [sup_ep] + others,
                         "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
                         "recorder_info": info if RECORDER in groups[proc] else None,
-                        "start_timeout": start_timeout}
+                        "start_timeout": start_timeout, "cpus": list(graph.cpus.get(proc, ()))}
                 logs[proc] = tempfile.TemporaryFile(mode="w+b")
                 cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
                        "--process", proc, "--components", ",".join(groups[proc])]
                 env = dict(os.environ)
+                prepare_runtime_env(env)
                 env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
                 w = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=logs[proc],
                                      env=env, start_new_session=True)

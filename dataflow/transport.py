@@ -12,6 +12,7 @@ congestion control BLOCK (lossless) and ``express`` (no batching delay).
 from __future__ import annotations
 
 import json
+import os
 import socket
 import struct
 from typing import Any
@@ -66,10 +67,27 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
+# zenoh's five tokio pools folded into one of two threads: with the low-latency transport this
+# halves the round trip between two processes on this kind of machine (bench/_study_notes.md)
+ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
+                 "net: (handover: app), app: (worker_threads: 2))")
+# the low-latency transport does not fragment: a message must fit in one 48 KiB batch
+MAX_PAYLOAD = 48_000
+
+
+def prepare_runtime_env(env: dict | None = None) -> dict:
+    """Set ZENOH_RUNTIME (in ``env``, or this process's environment before zenoh starts)."""
+    target = os.environ if env is None else env
+    target.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
+    return target
+
+
 def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
-                 multicast: bool = False, extra: dict[str, Any] | None = None):
+                 multicast: bool = False, lowlatency: bool = True, extra: dict[str, Any] | None = None):
     """A zenoh Config: explicit endpoints, multicast scouting off, no scouting delay, no shared
-    memory (our payloads are small and a killed process would leave segments behind)."""
+    memory (our payloads are small and a killed process would leave segments behind), and the
+    low-latency unicast transport (it needs QoS off, and both ends must have it)."""
+    prepare_runtime_env()
     import zenoh
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
@@ -81,6 +99,9 @@ def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect
         conf.insert_json5("transport/shared_memory/enabled", "false")
     except Exception:  # pragma: no cover - builds without shm support
         pass
+    if lowlatency:
+        conf.insert_json5("transport/unicast/qos/enabled", "false")
+        conf.insert_json5("transport/unicast/lowlatency", "true")
     for k, v in (extra or {}).items():
         conf.insert_json5(k, json.dumps(v))
     return conf

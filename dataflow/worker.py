@@ -32,9 +32,20 @@ _Q = struct.Struct("<q")
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
 
 
+# How samples reach the executor (bench/run.py measures the three side by side):
+#   callback: zenoh-python runs the plain callback on its own Python thread, which steps and puts
+#             (the fastest here with the low-latency transport);
+#   direct:   on zenoh's network thread itself;
+#   queue:    callbacks only enqueue, one executor thread steps and puts (never blocks zenoh's
+#             threads in a put: the safe choice for heavy traffic, about twice the latency).
+DISPATCH = os.environ.get("DATAFLOW_DISPATCH", "callback")
+if DISPATCH not in ("callback", "direct", "queue"):
+    raise SystemExit(f"DATAFLOW_DISPATCH={DISPATCH!r}: expected callback, direct or queue")
+
+
 def _direct(fn):
-    """Run ``fn`` on zenoh's receiving thread itself: a plain Python callable is handed to a
-    separate Python thread by zenoh-python (``indirect``), one thread hop more per sample."""
+    if DISPATCH != "direct":
+        return fn
     import zenoh
     return zenoh.handlers.Callback(fn, indirect=False)
 
@@ -64,6 +75,9 @@ class Worker:
         self.reported = -1
         self.finished = threading.Event()
         self.quiet = threading.Event()    # never set: a timed wait
+        import queue as _queue
+        self.q: _queue.SimpleQueue = _queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="dataflow-executor", daemon=True)
         self.exit_code = EXIT_OK
         self.failed = False       # an error was reported
         self.stopped = False      # no more steps (tearing down)
@@ -106,9 +120,56 @@ class Worker:
             put(encode(tick, sample))
         return send
 
+    def _decode(self, topic: str, buf: bytes):
+        mtype = self.types[topic]
+        tick, t, seq, has = decode_header(buf)
+        if not has:
+            return tick, None
+        try:
+            return tick, Sample(t, seq, mtype.from_bytes(buf[25:]))
+        except ValueError as exc:
+            raise DecodeError(str(exc)) from None
+
+    def _loop(self) -> None:
+        """queue dispatch: callbacks only enqueue; this thread steps and publishes."""
+        import queue as _queue
+        q = self.q
+        while True:
+            item = q.get()
+            if item is None:
+                return
+            try:
+                with self.lock:
+                    while True:
+                        topic, buf = item
+                        if topic is None:
+                            (h,) = _Q.unpack(buf)
+                            self.horizon = max(self.horizon, h)
+                        else:
+                            tick, smp = self._decode(topic, buf)
+                            self.ex.deliver(topic, tick, smp)
+                        try:
+                            item = q.get_nowait()
+                        except _queue.Empty:
+                            break
+                        if item is None:
+                            q.put(None)
+                            break
+                    self._advance()
+            except DecodeError as exc:
+                self.fail(None, f"cannot decode a sample on topic {topic!r}: {exc}")
+            except BaseException as exc:
+                self._fail_exc(exc)
+
     def _receiver(self, topic: str):
         mtype = self.types[topic]
         deliver = self.ex.deliver
+        if DISPATCH == "queue":
+            put = self.q.put
+
+            def enqueue(zs) -> None:
+                put((topic, zs.payload.to_bytes()))
+            return enqueue
 
         def on_sample(zs) -> None:
             try:
@@ -132,6 +193,9 @@ class Worker:
         return on_sample
 
     def _on_horizon(self, zs) -> None:
+        if DISPATCH == "queue":
+            self.q.put((None, zs.payload.to_bytes()))
+            return
         try:
             (h,) = _Q.unpack(zs.payload.to_bytes())
             with self.lock:
@@ -236,6 +300,8 @@ class Worker:
         tokens = []
         try:
             self.open()
+            if DISPATCH == "queue":
+                self._thread.start()
             try:
                 start_components(self.nodes, self.set_up)
             except RunError as exc:
@@ -297,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the supervisor decides how a run ends
     spec = json.loads(sys.stdin.read())
+    cpus = spec.get("cpus")
+    if cpus:   # before zenoh starts its threads, so that they inherit it
+        os.sched_setaffinity(0, cpus)
     spec.setdefault("run_id", args.run_id)
     spec.setdefault("process", args.process)
     spec.setdefault("components", args.components.split(","))
