@@ -410,16 +410,54 @@ def pole_placement_pid(b: float, wn: float, zeta: float, p_int: float) -> dict[s
     return {"kp": a1 / b, "ki": a0 / b, "kd": a2 / b}
 
 
-#: Retuned baseline lateral PID [deg/m, deg/(m.s), deg/(m/s)] (e = -e_y, steer in degrees).
-#: Ziegler-Nichols' oscillation method has no critical gain on this plant (P-only on e_y is
-#: unstable at every gain, see :func:`p_only_lateral_is_unstable`), so the gains come from pole
-#: placement on the double-integrator approximation near 20 m/s, b = C_f / m = 1.09 m/s^2 per
-#: degree: poles wn = 1.4 rad/s (the MFC's), zeta = 0.7, integral pole -0.3 rad/s, i.e.
-#: Kp = 2.34, Ki = 0.54, Kd = 2.07, derivative filter 50 ms; checked stable on the linear bicycle
-#: with the 1-tick delay from 10 to 30 m/s (gains twice as fast lose stability at 30 m/s).
-PID_RETUNED_LATERAL = {k: round(v, 3) for k, v in pole_placement_pid(
+#: First retune of the lateral PID (kept for reference): wn = 1.4 rad/s (the MFC's), zeta = 0.7,
+#: integral pole -0.3 rad/s: Kp 2.34, Ki 0.54, Kd 2.07.  Stable, but on the test track it lets
+#: e_y reach about 2 m: the path curvature is a lateral-acceleration disturbance V^2 kappa of up to
+#: 5 m/s^2 that only the feedback can fight, e ~ V^2 kappa / (b Kp).
+PID_SLOW_LATERAL = {k: round(v, 3) for k, v in pole_placement_pid(
     1.0e5 / 1600.0 * RAD_PER_DEG, 1.4, 0.7, 0.3).items()}
-#: Retuned longitudinal PID: the paper's speed gains are stable on the speed loop (first-order
-#: plant, gain b about 2.1 m/s^2 per kN.m: (1 + b Kd) s^2 + b Kp s + b Ki, poles
-#: -0.75 +- 0.42j rad/s) and are kept.
-PID_RETUNED_LONGITUDINAL = dict(PID_PAPER_LONGITUDINAL)
+
+
+def pid_stable_on_bicycle(kp: float, ki: float, kd: float, tf: float = 0.02,
+                          speeds=(10.0, 15.0, 20.0, 25.0, 30.0),
+                          stiffness_scale=(0.7, 1.0, 1.3), ts: float = 0.005) -> bool:
+    """The lateral PID is stable on the linear bicycle at every speed and axle cornering
+    stiffness (x 0.7, 1, 1.3 of 1e5 N/rad) given, with the loop's 1-tick delay."""
+    for c in stiffness_scale:
+        p = BicycleParams(cf=1.0e5 * c, cr=1.0e5 * c)
+        for v in speeds:
+            if lateral_pid_spectral_radius(v, kp, ki, kd, tf=tf, ts=ts, p=p) >= 1.0:
+                return False
+    return True
+
+
+#: Retuned baseline lateral PID [deg/m, deg/(m.s), deg.s/m] (e = -e_y, steer in degrees,
+#: filtered derivative tf = 20 ms).  Ziegler-Nichols' oscillation method has no critical gain on
+#: this plant (P-only on e_y is unstable at every gain, see :func:`p_only_lateral_is_unstable`),
+#: so the gains come from pole placement on the double-integrator approximation near 20 m/s,
+#: b = C_f / m = 1.09 m/s^2 per degree, (s^2 + 2 zeta wn s + wn^2)(s + p_i), pushed to the
+#: fastest design of a grid (wn 1.5-5 rad/s, zeta 0.7-2, p_i 0.3-1 rad/s) that stays stable on
+#: the linear bicycle (:func:`pid_stable_on_bicycle`: 10-30 m/s, cornering stiffness +-30 %,
+#: 1-tick delay): wn = 5 rad/s, zeta = 2, p_i = 0.5 rad/s, i.e. Kp = 32.09, Ki = 11.46,
+#: Kd = 18.79 (real poles -1.3, -18.7, -0.5 rad/s on the design model).  A baseline, not a straw
+#: man: e_y about 12 cm on the 0.51 g drive (2 m with the slow retune above); the price is the
+#: gain on position noise, 0.32 deg of steer per cm.
+PID_RETUNED_LATERAL = {k: round(v, 3) for k, v in pole_placement_pid(
+    1.0e5 / 1600.0 * RAD_PER_DEG, 5.0, 2.0, 0.5).items()}
+
+
+def pole_placement_speed_pid(b: float, wn: float, zeta: float, kd: float) -> dict[str, float]:
+    """Speed PID for V' = b u (+ disturbance), u = Kp e + Ki int e + Kd de: closed loop
+    (1 + b Kd) s^2 + b Kp s + b Ki = (1 + b Kd)(s^2 + 2 zeta wn s + wn^2)."""
+    c = 1.0 + b * kd
+    return {"kp": c * 2.0 * zeta * wn / b, "ki": c * wn * wn / b, "kd": kd}
+
+
+#: Retuned longitudinal PID [kN.m per m/s ...].  The paper's speed gains (Kp 1.51, Ki 0.75,
+#: Kd 0.52) are stable (poles -0.75 +- 0.42j rad/s) but slow: without feed-forward they lag the
+#: recorded drive by 4.8 km/h through its 2-4 m/s^2 accelerations.  Retuned by pole placement on
+#: V' = b u, b = 2.03 m/s^2 per kN.m (1 / (m R) with the wheels' inertia): double pole at
+#: wn = 6 rad/s, zeta = 1, Kd = 0.1 (derivative filter 20 ms): Kp = 7.11, Ki = 21.33, Kd = 0.1;
+#: about 1.1 km/h of peak error (the paper's PID: 0.93 %, about 1 km/h).
+PID_RETUNED_LONGITUDINAL = {k: round(v, 3) for k, v in pole_placement_speed_pid(
+    2.03, 6.0, 1.0, 0.1).items()}

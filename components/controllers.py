@@ -42,7 +42,7 @@ from .reference import Reference
 
 __all__ = ["Tracking", "ModelFreeController", "PIDController", "FlatnessController",
            "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral", "FlatVehicle",
-           "FlatPoles", "Limits"]
+           "FlatPoles", "FlatPosition", "Limits"]
 
 
 class Tracking(Message):
@@ -190,19 +190,22 @@ class ModelFreeController(_Tracker):
             f2 = fe.f2 if fe.valid2 else 0.0
         err = errors_of(m, d)
         lo, la = p.longitudinal, p.lateral
-        u1 = ip_control(f1, d.dv, m.vx - d.v, lo.alpha, lo.kp)
+        u1 = ip_control(f1, d.dv_lead, m.vx - d.v, lo.alpha, lo.kp)
         u2 = ipd_control(f2, 0.0, err.e_y, err.de_y, la.alpha, la.kp, la.kd)
         return self._out(u1, u2, p.limits, err, m, d, f1=f1, f2=f2)
 
 
 @dataclass(frozen=True)
 class PIDLongitudinal:
-    """Speed PID [kN.m per m/s ...]; defaults = the paper's (stable), filtered derivative."""
+    """Speed PID [kN.m per m/s ...], filtered derivative.  Defaults: the retuned baseline (Kp 7.111,
+    Ki 21.334, Kd 0.1: double pole at -6 rad/s on V' = b u, see
+    ``components.control.PID_RETUNED_LONGITUDINAL``); the paper's (kp 1.51, ki 0.75, kd 0.52)
+    are stable and lag by about 5 km/h."""
 
     kp: float = PID_RETUNED_LONGITUDINAL["kp"]
     ki: float = PID_RETUNED_LONGITUDINAL["ki"]
     kd: float = PID_RETUNED_LONGITUDINAL["kd"]
-    tf: float = 0.05  # [s] derivative filter
+    tf: float = 0.02  # [s] derivative filter
     antiwindup: Literal["clamp", "backcalc", "none"] = "clamp"
 
 
@@ -210,16 +213,18 @@ class PIDLongitudinal:
 class PIDLateral:
     """Lateral-deviation PID [deg per m ...] on e = -e_y.
 
-    Defaults: the retuned baseline (Kp 2.336, Ki 0.539, Kd 2.072: poles wn 1.4 rad/s, zeta 0.7
-    and -0.3 rad/s on e'' = b u with b = 1.09 per degree; stable on the linear bicycle 10-30 m/s;
-    see ``components.control.PID_RETUNED_LATERAL``).  The paper's gains (kp 0.95, ki 46,
-    kd 0.36) are accepted and diverge (b Kp Kd < Ki).
+    Defaults: the retuned baseline (Kp 32.086, Ki 11.459, Kd 18.793: poles wn 5 rad/s, zeta 2
+    and -0.5 rad/s on e'' = b u with b = 1.09 per degree, the fastest design of a grid that stays
+    stable on the linear bicycle at 10-30 m/s with +-30 % cornering stiffness; see
+    ``components.control.PID_RETUNED_LATERAL``); derivative filter 20 ms.  The first retune
+    (``PID_SLOW_LATERAL``: Kp 2.336, Ki 0.539, Kd 2.072) lets e_y reach 2 m.  The paper's gains
+    (kp 0.95, ki 46, kd 0.36) are accepted and diverge (b Kp Kd < Ki).
     """
 
     kp: float = PID_RETUNED_LATERAL["kp"]
     ki: float = PID_RETUNED_LATERAL["ki"]
     kd: float = PID_RETUNED_LATERAL["kd"]
-    tf: float = 0.05  # [s]
+    tf: float = 0.02  # [s]
     antiwindup: Literal["clamp", "backcalc", "none"] = "clamp"
     derivative: Literal["difference", "kinematic"] = "difference"
 
@@ -278,14 +283,45 @@ class FlatVehicle:
 @dataclass(frozen=True)
 class FlatPoles:
     """Error dynamics: double pole at -longitudinal (z1 with integral), triple pole at -lateral
-    (z2 with integral) [rad/s].  Defaults 2 and 4 rad/s (k = 4, 4 and 12, 48, 64)."""
+    (z2 with integral) [rad/s].  Defaults 2 and 6 rad/s (k = 4, 4 and 18, 108, 216): the speed
+    loop at the MFC's iP bandwidth (Kp = 2 1/s); the z2 loop about 4 times faster than the outer
+    position loop (wn 1.38 rad/s, :class:`FlatPosition`), the usual cascade separation.  With
+    4 rad/s (k = 12, 48, 64) and the position loop the car spins at mu = 0.7 (braking on a
+    straight, t = 18 s: the rear axle's stiffness under combined slip falls far below the model's,
+    and the z2 loop oscillates)."""
 
     longitudinal: float = 2.0
-    lateral: float = 4.0
+    lateral: float = 6.0
 
     def __post_init__(self):
         if self.longitudinal <= 0 or self.lateral <= 0:
             raise ValueError("poles must be positive rates [rad/s]")
+
+
+@dataclass(frozen=True)
+class FlatPosition:
+    """Outer lateral-position loop of the flatness controller (not in the paper; 0 gains: off).
+
+    The flat outputs carry no position, so tracking the recorded (V_y, r) alone lets e_y drift
+    (3-5 m over a lap).  The outer loop asks for the yaw-rate correction that makes
+    dde_y = -kp e_y - kd de_y (kinematics: dde_y ~ V_x (r - r_d)),
+        dr = -(kp e_y + kd de_y) / V_x,
+    and turns it into a z2 correction with the model's steady-state ratio z2 / r,
+        g(V) = m L_f (L_r - m L_f V^2 / (L C_r)) - I_z    (V_y / r of the steady bicycle turn),
+        z2_ref <- z2_ref + g(V_x) dr,   dz2_ref <- dz2_ref - g(V_x) kp de_y / V_x.
+    Defaults: the MFC's own lateral error dynamics, s^2 + 0.5 s + 1.9 (the paper's iPD gains,
+    wn 1.38 rad/s, zeta 0.18), so that the two controllers are asked for the same e_y closed loop
+    and differ only in how they obtain it (model inversion vs. ultra-local model and estimated F).
+    Better damped (kp 1.9, kd 2.76: zeta 1) the flatness controller tracks e_y about as well as
+    the MFC on dry road (``docs/results.md``, sensitivity table).
+    """
+
+    kp: float = 1.9  # [1/s^2]
+    kd: float = 0.5  # [1/s]
+
+    def __post_init__(self):
+        if self.kp < 0 or self.kd < 0:
+            raise ValueError("position loop gains must be >= 0")
 
 
 class FlatnessController(_Tracker):
@@ -302,6 +338,7 @@ class FlatnessController(_Tracker):
     class Params:
         vehicle: FlatVehicle = field(default_factory=FlatVehicle)
         poles: FlatPoles = field(default_factory=FlatPoles)
+        position: FlatPosition = field(default_factory=FlatPosition)
         limits: Limits = field(default_factory=Limits)
         v_min: float = 1.0  # [m/s] speed floor in the model's divisions
 
@@ -324,10 +361,16 @@ class FlatnessController(_Tracker):
         p, bp = self.params, self.bp
         m, d = inputs.measured.value, inputs.desired.value
         vx = max(m.vx, p.v_min)
+        err = errors_of(m, d)
         z2_ref = bp.m * bp.lf * d.vy - bp.iz * d.r
         dz2_ref = bp.m * bp.lf * d.dvy - bp.iz * d.dr
         ddz2_ref = bp.m * bp.lf * d.ddvy - bp.iz * d.ddr
-        torque, delta = flatness_control(vx, m.vy, m.yaw_rate, d.v, d.dv, z2_ref, dz2_ref,
+        pos = p.position
+        if pos.kp or pos.kd:
+            g = bp.m * bp.lf * (bp.lr - bp.m * bp.lf * vx * vx / (bp.wheelbase * bp.cr)) - bp.iz
+            z2_ref += -g * (pos.kp * err.e_y + pos.kd * err.de_y) / vx
+            dz2_ref += -g * pos.kp * err.de_y / vx
+        torque, delta = flatness_control(vx, m.vy, m.yaw_rate, d.v, d.dv_lead, z2_ref, dz2_ref,
                                          ddz2_ref, self.int_e1, self.int_e2, self.gains, bp)
         _, z2, _ = flat_outputs(vx, m.vy, m.yaw_rate, bp)
         e1, e2 = m.vx - d.v, z2 - z2_ref
@@ -337,5 +380,4 @@ class FlatnessController(_Tracker):
         if not sat:  # conditional integration (anti-windup)
             self.int_e1 += self.ts * e1
             self.int_e2 += self.ts * e2
-        err = errors_of(m, d)
         return self._out(u1, u2, lim, err, m, d, e_z2=e2)

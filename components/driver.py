@@ -48,7 +48,7 @@ class ReferenceDriver(Component):
 
     @dataclass(frozen=True)
     class Params:
-        variant: Literal["normal", "hard"] = "normal"  # track speed profile (~0.6 g / ~0.8 g)
+        variant: Literal["normal", "hard"] = "normal"  # track speed profile (0.45 g / 0.8 g)
         lookahead_min: float = 6.0  # [m]
         lookahead_time: float = 0.5  # [s]
         preview_time: float = 0.3  # [s] speed-profile preview

@@ -11,16 +11,19 @@ state and the desired reference (e_y is computed exactly as the controller does,
 :func:`components.control.errors_of`), and the input held over [t_{k-1}, t_k]:
 
 - ``input_source: command`` (default): the controller's command that arrives here over a delay-1
-  edge, i.e. u_{k-1}, optionally delayed by ``input_delay`` more ticks;
+  edge, i.e. u_{k-1}, optionally delayed by ``input_delay_long`` / ``input_delay_lat`` more ticks;
 - ``input_source: measured``: the applied actuator values that the state reports (``torque``,
   ``steer`` fields of ``VehicleState``: after the plant's clipping and rate limits).
 
 Alignment note: ``Vehicle10DoF`` publishes its state, then integrates over its tick with the
 command it holds (u_{k-1} over [t_k, t_{k+1}]), so the input truly held over [t_{k-1}, t_k] is
-u_{k-2} (``input_delay: 1``, or ``input_source: measured``).  Measured on the 10-DoF plant over
-the 1.3 km drive at mu = 1 (tau_lat 25 ms, paper gains): the default (u_{k-1}) gave 11.6 cm of
-lateral error, the aligned choices 15.8 cm: the one-tick lead of the default acts like a
-prediction over the loop's transport delay.  The default stays; both are available.
+u_{k-2} (delay 1, or ``input_source: measured``).  Measured on the 10-DoF plant over the 1.3 km
+drive at mu = 1 (paper gains): laterally the unaligned u_{k-1} is better (11.6 cm against 15.8 cm
+on the 0.66 g drive; the one-tick lead acts like a prediction over the loop's transport delay);
+longitudinally the aligned u_{k-2} is better (the torque ramps at the actuator's rate limit through
+brake / drive transitions, and a one-tick misalignment of a ramp reads as a jump of F: 0.24 km/h
+against 0.09 km/h of peak speed error).  Hence the defaults ``input_delay_long: 1``,
+``input_delay_lat: 0``.
 
 The alphas must be the controller's (the controller checks and fails on a mismatch).
 """
@@ -61,12 +64,13 @@ class AlgebraicEstimator(Component):
 
     @dataclass(frozen=True)
     class Params:
-        tau_long: float = 0.05  # [s] window of the nu = 1 estimator (the speed loop tolerates 0.25)
-        tau_lat: float = 0.025  # [s] window of the nu = 2 estimator (noise gain vs lag: notes)
+        tau_long: float = 0.025  # [s] window of the nu = 1 estimator (docs/results.md: tau sweep)
+        tau_lat: float = 0.015  # [s] window of the nu = 2 estimator (noise-free best; noise gain vs lag)
         alpha_long: float = 1.5  # [m/s^2 per kN.m] must equal the controller's
         alpha_lat: float = 1.95  # [m/s^2 per deg] must equal the controller's
         input_source: Literal["command", "measured"] = "command"
-        input_delay: int = 0  # [ticks] extra delay of the command (input_source: command)
+        input_delay_long: int = 1  # [ticks] extra delay of the torque command (input_source: command)
+        input_delay_lat: int = 0  # [ticks] extra delay of the steering command (input_source: command)
         rebase_every: int = 64  # [steps] re-basing of the held-input integrals
 
         def __post_init__(self):
@@ -74,8 +78,8 @@ class AlgebraicEstimator(Component):
                 raise ValueError("tau_long and tau_lat must be positive [s]")
             if self.alpha_long == 0 or self.alpha_lat == 0:
                 raise ValueError("alphas must be non-zero")
-            if self.input_delay < 0:
-                raise ValueError("input_delay must be >= 0")
+            if self.input_delay_long < 0 or self.input_delay_lat < 0:
+                raise ValueError("input_delay_long and input_delay_lat must be >= 0")
 
     measured = Input(VehicleState, doc="observed vehicle state")
     desired = Input(Reference, doc="desired trajectory (for z2 = e_y)")
@@ -93,7 +97,8 @@ class AlgebraicEstimator(Component):
         p = self.params
         self.est1 = RecursiveFEstimator(1, self.ts, p.tau_long, p.alpha_long, p.rebase_every)
         self.est2 = RecursiveFEstimator(2, self.ts, p.tau_lat, p.alpha_lat, p.rebase_every)
-        self._cmds: deque = deque([(0.0, 0.0)] * p.input_delay, maxlen=p.input_delay + 1)
+        self._cmd1: deque = deque([0.0] * p.input_delay_long, maxlen=p.input_delay_long + 1)
+        self._cmd2: deque = deque([0.0] * p.input_delay_lat, maxlen=p.input_delay_lat + 1)
 
     def _held_input(self, inputs) -> tuple[float, float]:
         """(u1 [kN.m], u2 [deg]) held over the last interval."""
@@ -102,8 +107,9 @@ class AlgebraicEstimator(Component):
             return from_command_units(m.torque, m.steer)
         c = inputs.command
         u = from_command_units(c.value.torque, c.value.steer) if c is not None else (0.0, 0.0)
-        self._cmds.append(u)
-        return self._cmds[0]
+        self._cmd1.append(u[0])
+        self._cmd2.append(u[1])
+        return self._cmd1[0], self._cmd2[0]
 
     def step(self, now, inputs):
         if inputs.measured is None or inputs.desired is None:

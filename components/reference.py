@@ -42,6 +42,7 @@ class Reference(Message):
     dpsi: float = 0.0  # [rad/s] d psi_d / dt = rho_d V_x
     v: float = 0.0  # [m/s] desired longitudinal speed V_x
     dv: float = 0.0  # [m/s^2] dV_x,d / dt
+    dv_lead: float = 0.0  # [m/s^2] dV_x,d / dt at t + lead (feed-forward preview, see RecordedReference)
     ax: float = 0.0  # [m/s^2] recorded longitudinal acceleration
     ay: float = 0.0  # [m/s^2] recorded lateral acceleration
     vy: float = 0.0  # [m/s] recorded lateral speed V_y (flatness reference)
@@ -90,6 +91,7 @@ class ReferenceTrajectory:
     dpsi: np.ndarray
     v: np.ndarray
     dv: np.ndarray
+    dv_lead: np.ndarray
     ax: np.ndarray
     ay: np.ndarray
     vy: np.ndarray
@@ -128,12 +130,13 @@ class ReferenceTrajectory:
 def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: float = 0.0,
                       ax=None, vy=None, r=None, x_rec=None, y_rec=None, yaw_rec=None,
                       torque_rec=None, steer_rec=None, deriv_window: int = 9,
-                      v_min: float = 0.5) -> ReferenceTrajectory:
+                      v_min: float = 0.5, lead: float = 0.0) -> ReferenceTrajectory:
     """The paper's reference from recorded V_x [m/s] and a_y [m/s^2] sampled at times t [s].
 
     x0, y0, psi0: initial position and course (the paper's s_0 initial condition; use the
     recording's first position and course to compare in the recording's frame).  Curvature is set
-    to 0 where V_x < v_min (standstill: a_y / V_x^2 undefined).
+    to 0 where V_x < v_min (standstill: a_y / V_x^2 undefined).  ``dv_lead`` is dV_x,d/dt read
+    ``lead`` seconds ahead (held at the end).
     """
     t = np.asarray(t, dtype=float)
     vx = np.asarray(vx, dtype=float)
@@ -155,9 +158,10 @@ def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: floa
     x = x0 + _cumtrapz(np.cos(psi), s)
     y = y0 + _cumtrapz(np.sin(psi), s)
     vy_a, r_a = opt(vy), opt(r)
+    dv = _deriv(vx, dt, 1, deriv_window)
     return ReferenceTrajectory(
         t=t, s=s, x=x, y=y, psi=psi, kappa=kappa, dpsi=kappa * vx, v=vx,
-        dv=_deriv(vx, dt, 1, deriv_window), ax=opt(ax), ay=ay,
+        dv=dv, dv_lead=np.interp(t + lead, t, dv), ax=opt(ax), ay=ay,
         vy=vy_a, dvy=_deriv(vy_a, dt, 1, deriv_window), ddvy=_deriv(vy_a, dt, 2, deriv_window),
         r=r_a, dr=_deriv(r_a, dt, 1, deriv_window), ddr=_deriv(r_a, dt, 2, deriv_window),
         x_rec=opt(x_rec), y_rec=opt(y_rec), yaw_rec=opt(yaw_rec),
@@ -165,8 +169,8 @@ def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: floa
     )
 
 
-def reference_from_states(samples, *, origin: str = "recorded", deriv_window: int = 9
-                          ) -> ReferenceTrajectory:
+def reference_from_states(samples, *, origin: str = "recorded", deriv_window: int = 9,
+                          lead: float = 0.0) -> ReferenceTrajectory:
     """The reference rebuilt from recorded ``VehicleState`` samples (t in ns, as a log gives).
 
     origin "recorded": start at the recording's first position and course (compare in its
@@ -187,7 +191,7 @@ def reference_from_states(samples, *, origin: str = "recorded", deriv_window: in
     return rebuild_reference(
         t, col("vx"), col("ay"), x0=x0, y0=y0, psi0=psi0, ax=col("ax"), vy=col("vy"),
         r=col("yaw_rate"), x_rec=col("x"), y_rec=col("y"), yaw_rec=col("yaw"),
-        torque_rec=col("torque"), steer_rec=col("steer"), deriv_window=deriv_window)
+        torque_rec=col("torque"), steer_rec=col("steer"), deriv_window=deriv_window, lead=lead)
 
 
 class RecordedReference(Component):
@@ -205,6 +209,10 @@ class RecordedReference(Component):
         time_offset: float = 0.0  # [s]
         origin: str = "recorded"  # "recorded" | "zero" (see reference_from_states)
         deriv_window: int = 9  # [samples] Savitzky-Golay window of the derivatives
+        # [s] preview of the speed feed-forward ``dv_lead`` (only that field): a command computed
+        # at t acts over [t + Ts, t + 2 Ts] (the delay-1 edge and the plant's publish-then-step),
+        # so the acceleration it can produce is the recording's at about t + 1.5 Ts.
+        lead: float = 0.0
 
         def __post_init__(self):
             if self.origin not in ("recorded", "zero"):
@@ -221,7 +229,8 @@ class RecordedReference(Component):
         samples = read_topic(p.source, p.topic)
         if not samples:
             raise ValueError(f"{self.name}: no samples on topic {p.topic!r} in {p.source}")
-        self.traj = reference_from_states(samples, origin=p.origin, deriv_window=p.deriv_window)
+        self.traj = reference_from_states(samples, origin=p.origin, deriv_window=p.deriv_window,
+                                          lead=p.lead)
 
     def step(self, now, inputs):
         return {"target": Reference(**self.traj.at(now * 1e-9 - self.params.time_offset))}

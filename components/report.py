@@ -25,7 +25,8 @@ For each log of ``graphs/sil*.yaml`` (the graph's ``report: components.report:re
   course yaw_act + atan2(V_y,act, V_x,act) at the same time), which includes the rebuild's drift;
 - ``lost_path_at_s``: the first time |e_y| > ``LOST_LATERAL_M`` (2 m) or the heading leaves the
   recorded one by more than ``LOST_YAW_DEG`` (30 deg: a spin), else None; ``lost_path_reason``;
-- ``steer_rate_rms_dps``: RMS of the commanded road-wheel steering rate [deg/s] (activity).
+- ``steer_rate_rms_dps``, ``torque_rate_rms_knms``: RMS of the commanded road-wheel steering
+  rate [deg/s] and torque rate [kN.m/s] (actuator activity).
 
 Samples are compared where the reference is valid (inside the recording).  With several logs a
 markdown table laid out as the paper's Table "Maximum normalized errors" (rows: drive, mu and
@@ -167,10 +168,13 @@ def metrics(run: RunData) -> dict:
         "duration_s": float(run.t[-1] - run.t[0]) if len(run.t) else 0.0,
     }
     if run.cmd is not None and len(run.t) > 1:
-        rate = np.diff(run.cmd["steer"]) / np.diff(run.t) * DEG_PER_RAD
+        dt = np.diff(run.t)
+        rate = np.diff(run.cmd["steer"]) / dt * DEG_PER_RAD
         out["steer_rate_rms_dps"] = float(np.sqrt(np.mean(rate * rate)))
+        trate = np.diff(run.cmd["torque"]) / dt / 1000.0
+        out["torque_rate_rms_knms"] = float(np.sqrt(np.mean(trate * trate)))
     else:
-        out["steer_rate_rms_dps"] = None
+        out["steer_rate_rms_dps"] = out["torque_rate_rms_knms"] = None
     return out
 
 
@@ -276,25 +280,39 @@ def figures(runs: list[RunData], ms: list[dict], out: pathlib.Path, dpi: int = 8
             i = min(int(np.searchsorted(r.t, lo)), len(r.t) - 1)
             ax.plot(r.t[i], y[i], "x", color=_COLOURS.get(r.controller, "k"), ms=8)
 
-    # trajectory
-    fig, ax = plt.subplots(figsize=(7, 6))
-    for r, st, lo in zip(runs, style, lost):
-        if r.drive not in seen_drive:
-            seen_drive.add(r.drive)
-            ax.plot(r.ref["x_rec"], r.ref["y_rec"], color="k", lw=2.5, alpha=0.35,
-                    label=f"recorded drive{' ' + r.drive if drives > 1 else ''}")
-            ax.plot(r.ref["x"], r.ref["y"], color="k", lw=0.8, ls="--", label="rebuilt reference")
-        sl = _plotted(r, lo)
-        ax.plot(r.veh["x"][sl], r.veh["y"][sl], **st)
-        if lo is not None:
-            i = min(int(np.searchsorted(r.t, lo)), len(r.t) - 1)
-            ax.plot(r.veh["x"][i], r.veh["y"][i], "x", color=st["color"], ms=8)
-    ax.set_xlabel("X [m]")
-    ax.set_ylabel("Y [m]")
+    # trajectory: the whole lap, and a zoom where the worst run that keeps the path is furthest off
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(11, 5.2), gridspec_kw={"width_ratios": [1.5, 1]})
+    keep = [(r, m) for r, m in zip(runs, ms) if m["lost_path_at_s"] is None] or list(zip(runs, ms))
+    rw, mw = max(keep, key=lambda rm: rm[1]["lat_abs_m"] if math.isfinite(rm[1]["lat_abs_m"]) else -1)
+    iw = int(np.argmax(np.abs(rw.e_y)))
+    xc, yc = float(rw.ref["x"][iw]), float(rw.ref["y"][iw])
+    half = max(4.0, 4.0 * float(np.abs(rw.e_y[iw])))
+    for a in (ax, az):
+        seen_drive.clear()
+        for r, st, lo in zip(runs, style, lost):
+            if r.drive not in seen_drive:
+                seen_drive.add(r.drive)
+                a.plot(r.ref["x_rec"], r.ref["y_rec"], color="k", lw=2.5, alpha=0.35,
+                       label=f"recorded drive{' ' + r.drive if drives > 1 else ''}")
+                a.plot(r.ref["x"], r.ref["y"], color="k", lw=0.8, ls="--", label="rebuilt reference")
+            sl = _plotted(r, lo)
+            a.plot(r.veh["x"][sl], r.veh["y"][sl], **st)
+            if lo is not None:
+                i = min(int(np.searchsorted(r.t, lo)), len(r.t) - 1)
+                a.plot(r.veh["x"][i], r.veh["y"][i], "x", color=st["color"], ms=8)
+        a.set_xlabel("X [m]")
+        a.set_ylabel("Y [m]")
+        a.grid(alpha=0.3)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("Reference vs closed-loop trajectory (x: path lost)")
+    ax.plot([xc - half, xc + half, xc + half, xc - half, xc - half],
+            [yc - half, yc - half, yc + half, yc + half, yc - half], color="k", lw=0.8)
+    az.set_xlim(xc - half, xc + half)
+    az.set_ylim(yc - half, yc + half)
+    az.set_aspect("equal")
+    ax.set_title("Reference vs closed-loop trajectory (x: path lost)", fontsize=10)
+    az.set_title(f"zoom: largest |e_y| kept ({mw['controller']} mu={mw['mu']:g}, "
+                 f"t = {rw.t[iw]:.1f} s)", fontsize=9)
     ax.legend(fontsize=6, ncol=2)
-    ax.grid(alpha=0.3)
     save(fig, "trajectory.png")
 
     # speed

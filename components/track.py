@@ -283,6 +283,11 @@ def _solve_closure() -> list[Segment]:
 _SEGMENTS: list[Segment] | None = None
 
 #: Profiles: lateral limit, acceleration and braking limits [m/s^2], speed limits [m/s].
+#: "normal" asks for 0.45 g (the reference driver's drive of it peaks at 0.51 g: corner entries
+#: overshoot the profile by ~13 %), below the plant's ~0.82 mu g at mu = 0.7 (0.57 g), so that the
+#: paper's wet-road runs are feasible; the paper's drive is "near 0.6 g" in spirit, lowered so that
+#: mu = 0.7 keeps a margin.  Speeds 13.3-30 m/s (0.45 g at the 40 m radius is 13.3 m/s).
+#: "hard" asks for 0.8 g (recorded peak 0.84 g, at the plant's grip limit at mu = 1): the second case.
 VARIANTS = {
     "normal": dict(ay_max=0.45 * G, ax_accel=2.0, ax_brake=4.0, v_max=30.0, v_min=12.0),
     "hard": dict(ay_max=0.8 * G, ax_accel=2.5, ax_brake=6.0, v_max=30.0, v_min=15.0),
@@ -290,7 +295,7 @@ VARIANTS = {
 
 
 def test_track(variant: str = "normal", ds: float = 0.1) -> Track:
-    """The closed test track with its speed profile ("normal": ~0.6 g peak, "hard": ~0.8 g)."""
+    """The closed test track with its speed profile ("normal": 0.45 g profile, "hard": 0.8 g)."""
     global _SEGMENTS
     if variant not in VARIANTS:
         raise ValueError(f"unknown track variant {variant!r} (known: {', '.join(VARIANTS)})")

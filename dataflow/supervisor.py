@@ -24,7 +24,7 @@ from typing import Any
 from .clock import Clock, monotonic_ns
 from .graph import RECORDER, Graph
 from .runtime import Progress, RunResult, _Signals, new_run_id, recorder_info
-from .transport import ctl_key, free_port, live_key, open_session, prepare_runtime_env, publisher, ready_key
+from .transport import ctl_key, live_key, open_listening, prepare_runtime_env, publisher, ready_key
 
 _Q = struct.Struct("<q")
 
@@ -65,10 +65,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     procs = list(groups)
     st = _State(procs)
     host = "127.0.0.1"
-    sup_port = free_port(host)
-    ports = {p: free_port(host) for p in procs}
-    sup_ep = f"tcp/{host}:{sup_port}"
-    session = open_session(listen=[sup_ep])
+    session, sup_ep = open_listening(host)
     clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
     workers: dict[str, subprocess.Popen] = {}
     logs: dict[str, Any] = {}
@@ -137,25 +134,45 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     result = None
     with _Signals() as sig:
         try:
-            for i, proc in enumerate(procs):
-                others = [f"tcp/{host}:{ports[q]}" for q in procs[:i]]
-                spec = {"run_id": run_id, "process": proc, "components": groups[proc],
-                        "graph_text": graph.text, "graph_file": graph.file, "base_dir": str(graph.base_dir),
-                        "listen": [f"tcp/{host}:{ports[proc]}"], "connect": [sup_ep] + others,
-                        "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
-                        "recorder_info": info if RECORDER in groups[proc] else None,
-                        "start_timeout": start_timeout, "cpus": list(graph.cpus.get(proc, ()))}
+            specs = {}
+            for proc in procs:   # every interpreter starts (imports) at once ...
+                specs[proc] = {"run_id": run_id, "process": proc, "components": groups[proc],
+                               "graph_text": graph.text, "graph_file": graph.file,
+                               "base_dir": str(graph.base_dir),
+                               "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
+                               "recorder_info": info if RECORDER in groups[proc] else None,
+                               "start_timeout": start_timeout, "cpus": list(graph.cpus.get(proc, ())),
+                               "host": host}
                 logs[proc] = tempfile.TemporaryFile(mode="w+b")
                 cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
                        "--process", proc, "--components", ",".join(groups[proc])]
                 env = dict(os.environ)
                 prepare_runtime_env(env)
                 env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
-                w = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=logs[proc],
-                                     env=env, start_new_session=True)
-                w.stdin.write(json.dumps(spec).encode())
-                w.stdin.close()
-                workers[proc] = w
+                workers[proc] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                                 stderr=logs[proc], env=env, start_new_session=True)
+            # ... and they open their sessions in turn: each picks its own free port, says which,
+            # and the next connects to the supervisor and to every worker before it (one link a
+            # pair, and no two runs can ever fight over a port chosen for them)
+            endpoints: list[str] = []
+            deadline = monotonic_ns() + int(start_timeout * 1e9)
+            for proc in procs:
+                w = workers[proc]
+                spec = dict(specs[proc], connect=[sup_ep] + endpoints)
+                try:
+                    w.stdin.write(json.dumps(spec).encode())
+                    w.stdin.close()
+                except BrokenPipeError:
+                    pass
+                ep = _read_endpoint(w, deadline)
+                if ep is None:
+                    code = w.poll()
+                    comps = ", ".join(groups[proc])
+                    raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
+                                 + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
+                                    else f"did not open its zenoh session within {start_timeout:g} s"),
+                                 groups[proc][0])
+                endpoints.append(ep)
             # ---- wait until every process is ready ------------------------------------------
             deadline = monotonic_ns() + int(start_timeout * 1e9)
             with st.cv:
@@ -262,6 +279,27 @@ class _Abort(Exception):
     def __init__(self, message: str, component: str | None = None):
         super().__init__(message)
         self.component = component
+
+
+def _read_endpoint(w: subprocess.Popen, deadline_ns: int) -> str | None:
+    """The ``endpoint tcp/...`` line a worker prints once its session listens (None if it died)."""
+    import select
+    buf = b""
+    while monotonic_ns() < deadline_ns:
+        left = max(0.0, (deadline_ns - monotonic_ns()) / 1e9)
+        ready, _, _ = select.select([w.stdout], [], [], min(left, 0.5))
+        if not ready:
+            if w.poll() is not None:
+                return None
+            continue
+        chunk = os.read(w.stdout.fileno(), 4096)
+        if not chunk:
+            return None
+        buf += chunk
+        if b"\n" in buf:
+            line = buf.split(b"\n", 1)[0].decode()
+            return line.split(" ", 1)[1] if line.startswith("endpoint ") else None
+    return None
 
 
 def _who(names: list[str]) -> str:

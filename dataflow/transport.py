@@ -112,6 +112,19 @@ def open_session(**kw: Any):
     return zenoh.open(zenoh_config(**kw))
 
 
+def open_listening(host: str = "127.0.0.1", connect: list[str] | None = None, attempts: int = 5, **kw: Any):
+    """A session listening on a port free right now, and its endpoint.  Retried: another program
+    may take the port between the check and zenoh's bind."""
+    last = None
+    for _ in range(attempts):
+        ep = f"tcp/{host}:{free_port(host)}"
+        try:
+            return open_session(listen=[ep], connect=connect, **kw), ep
+        except Exception as exc:   # zenoh.ZError: the port was taken meanwhile
+            last = exc
+    raise RuntimeError(f"cannot listen on {host}: {last}")
+
+
 def publisher(session: Any, key: str):
     import zenoh
     return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,

@@ -23,7 +23,7 @@ from typing import Any
 from .executor import Executor, StepError
 from .graph import RECORDER, parse_graph
 from .runtime import RunError, build_nodes, start_components, _teardown
-from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_session,
+from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening,
                         publisher, ready_key)
 from .sample import Sample
 
@@ -90,7 +90,10 @@ class Worker:
     # ----- zenoh wiring ------------------------------------------------------------------------
     def open(self) -> None:
         s = self.spec
-        self.session = open_session(listen=s["listen"], connect=s["connect"])
+        self.session, endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
+        sys.stdout.write(f"endpoint {endpoint}\n")
+        sys.stdout.flush()
+        self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
         local_topics = {o.topic for n in self.nodes for o in n.out_list}
         consumers = {}
         for c in self.graph.components.values():
@@ -111,7 +114,6 @@ class Worker:
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "stop"), self._on_stop))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event))
         self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
-        self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
 
     def _sender(self, pub):
         put = pub.put
@@ -267,7 +269,10 @@ class Worker:
             self.exit_code = EXIT_FAILED
         if tb:
             sys.stderr.write(tb)
+        sys.stderr.write(f"{message}\n")
         try:
+            if not hasattr(self, "_error_pub"):   # failed before the session opened
+                return
             self._error_pub.put(json.dumps({"process": self.process, "component": component,
                                             "message": message, "tick": tick}).encode())
         finally:

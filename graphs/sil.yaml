@@ -3,17 +3,17 @@
 #   dataflow run graphs/sil.yaml [--set vehicle.mu=0.7]    ->  logs/sil-mfc-<time>.mcap
 #   dataflow report logs/sil-mfc-*.mcap
 name: sil-mfc
-clock: {period: 5ms, duration: 53s, mode: sim}     # 200 Hz control, one lap of the test track
+clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
 record: {topics: ["*"], process: logger}
 report: components.report:report
 components:
   reference:
     type: components.reference:RecordedReference
-    params: {source: ../data/reference_drive.mcap, topic: vehicle/state}
+    params: {source: ../data/reference_drive.mcap, topic: vehicle/state, lead: 0.01}   # lead: speed feed-forward preview
     process: control
   vehicle:
     type: components.vehicle:Vehicle10DoF
-    params: {mu: 1.0, substeps: 5, vx0: 26.38940454921746}   # starts where the recorded drive starts
+    params: {mu: 1.0, substeps: 5, vx0: 23.422026814797103}   # starts where the recorded drive starts
     inputs:
       command: {from: controller/command, delay: 1}
     process: sim
@@ -23,7 +23,7 @@ components:
     process: sim
   estimator:
     type: components.estimator:AlgebraicEstimator
-    params: {tau_long: 0.05, tau_lat: 0.025, alpha_long: 1.5, alpha_lat: 1.95}
+    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
     inputs:
       measured: observer/state
       desired: reference/target

@@ -3,17 +3,17 @@
 #   dataflow run graphs/sil_pid.yaml [--set vehicle.mu=0.7]    ->  logs/sil-pid-<time>.mcap
 #   dataflow report logs/sil-pid-*.mcap
 name: sil-pid
-clock: {period: 5ms, duration: 53s, mode: sim}     # 200 Hz control, one lap of the test track
+clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
 record: {topics: ["*"], process: logger}
 report: components.report:report
 components:
   reference:
     type: components.reference:RecordedReference
-    params: {source: ../data/reference_drive.mcap, topic: vehicle/state}
+    params: {source: ../data/reference_drive.mcap, topic: vehicle/state, lead: 0.01}   # lead: speed feed-forward preview
     process: control
   vehicle:
     type: components.vehicle:Vehicle10DoF
-    params: {mu: 1.0, substeps: 5, vx0: 26.38940454921746}   # starts where the recorded drive starts
+    params: {mu: 1.0, substeps: 5, vx0: 23.422026814797103}   # starts where the recorded drive starts
     inputs:
       command: {from: controller/command, delay: 1}
     process: sim

@@ -17,6 +17,7 @@ from components import vehicle_model as vm
 from components.control import (
     BicycleParams,
     PID_RETUNED_LATERAL,
+    PID_RETUNED_LONGITUDINAL,
     bicycle3dof_derivative,
     ipd_control,
 )
@@ -47,7 +48,8 @@ def test_mfc_command_is_the_ip_ipd_law_in_kNm_and_degrees():
     h = Harness(ModelFreeController, period="5ms")
     # path along +x; the car 0.3 m left of it, moving at 19 m/s with vy = 0.2 m/s, yaw 0
     m = VehicleState(x=5.0, y=0.3, yaw=0.0, vx=19.0, vy=0.2)
-    d = Reference(x=5.0, y=0.0, psi=0.0, dpsi=0.0, v=20.0, dv=0.5)
+    # the speed feed-forward is the reference's previewed dv_lead (dv is not used)
+    d = Reference(x=5.0, y=0.0, psi=0.0, dpsi=0.0, v=20.0, dv=9.9, dv_lead=0.5)
     out = h.step(measured=m, desired=d, f=fest(0.2, -0.1))
     u1 = -(0.2 - 0.5 + 2.0 * (19.0 - 20.0)) / 1.5  # [kN.m]
     u2 = -(-0.1 + 1.9 * 0.3 + 0.5 * 0.2) / 1.95  # [deg]; de_y = vy here
@@ -97,7 +99,8 @@ def test_estimator_is_exact_on_the_ultra_local_models(with_u):
     controller's units carried as N.m and rad by Command."""
     a1, a2, F1, F2 = 1.5, 1.95, -0.8, 0.6
     h = Harness(AlgebraicEstimator, params={"tau_long": 0.05, "tau_lat": 0.025,
-                                            "alpha_long": a1, "alpha_lat": a2})
+                                            "alpha_long": a1, "alpha_lat": a2,
+                                            "input_delay_long": 0, "input_delay_lat": 0})
     n = 60
     rng = np.random.default_rng(4)
     u1 = rng.normal(0, 1.0, n) if with_u else np.zeros(n)  # [kN.m]
@@ -123,11 +126,17 @@ def test_estimator_is_exact_on_the_ultra_local_models(with_u):
 
 
 def test_estimator_input_delay_and_measured_source():
-    h = Harness(AlgebraicEstimator, params={"input_delay": 1})
+    h = Harness(AlgebraicEstimator, params={"input_delay_long": 1, "input_delay_lat": 0})
     d = Reference()
-    h.step(measured=VehicleState(vx=1.0), desired=d, command=Command(torque=1000.0))
-    out = h.step(measured=VehicleState(vx=1.0), desired=d, command=Command(torque=2000.0))
+    h.step(measured=VehicleState(vx=1.0), desired=d, command=Command(torque=1000.0, steer=1 * DEG))
+    out = h.step(measured=VehicleState(vx=1.0), desired=d, command=Command(torque=2000.0, steer=3 * DEG))
     assert out["f"].u1 == pytest.approx(1.0)  # the previous tick's command
+    assert out["f"].u2 == pytest.approx(3.0)  # this tick's (no extra delay)
+    h = Harness(AlgebraicEstimator, params={"input_delay_long": 0, "input_delay_lat": 2})
+    outs = [h.step(measured=VehicleState(vx=1.0), desired=d,
+                   command=Command(torque=1000.0 * k, steer=k * DEG))["f"] for k in range(1, 5)]
+    assert [o.u1 for o in outs] == pytest.approx([1.0, 2.0, 3.0, 4.0])
+    assert [o.u2 for o in outs] == pytest.approx([0.0, 0.0, 1.0, 2.0])
     h = Harness(AlgebraicEstimator, params={"input_source": "measured"})
     out = h.step(measured=VehicleState(vx=1.0, torque=500.0, steer=2 * DEG), desired=d,
                  command=Command(torque=9000.0))
@@ -142,12 +151,13 @@ def test_estimator_input_delay_and_measured_source():
 
 def test_pid_controller_signs_and_first_step():
     h = Harness(PIDController)
-    # 1 m/s too slow and 0.5 m left of the path: accelerate and steer right
-    out = h.step(measured=VehicleState(vx=19.0, y=0.5), desired=Reference(v=20.0))
-    assert out["command"].torque == pytest.approx(1000.0 * 1.51 * 1.0)  # Kp e, no kick, I = 0
+    g = PID_RETUNED_LONGITUDINAL
+    # 0.2 m/s too slow and 0.5 m left of the path: accelerate and steer right
+    out = h.step(measured=VehicleState(vx=19.8, y=0.5), desired=Reference(v=20.0))
+    assert out["command"].torque == pytest.approx(1000.0 * g["kp"] * 0.2)  # Kp e, no kick, I = 0
     assert out["command"].steer == pytest.approx(-PID_RETUNED_LATERAL["kp"] * 0.5 * DEG)
-    out = h.step(measured=VehicleState(vx=19.0, y=0.5), desired=Reference(v=20.0))
-    assert out["tracking"].u1 == pytest.approx(1.51 + 0.75 * TS)  # integral of one step
+    out = h.step(measured=VehicleState(vx=19.8, y=0.5), desired=Reference(v=20.0))
+    assert out["tracking"].u1 == pytest.approx(g["kp"] * 0.2 + g["ki"] * 0.2 * TS)  # integral of one step
 
 
 def test_pid_controller_accepts_the_paper_gains():
@@ -173,9 +183,10 @@ def _steady_turn(vx=20.0, delta=0.02, p=BicycleParams()):
 
 def test_flatness_controller_reproduces_the_steady_turn_inputs():
     vy, r, torque = _steady_turn()
-    h = Harness(FlatnessController)
+    h = Harness(FlatnessController, params={"limits": {"torque_rate_max": 0.0, "steer_rate_max": 0.0}})
     m = VehicleState(vx=20.0, vy=vy, yaw_rate=r)
-    d = Reference(v=20.0, vy=vy, r=r)
+    # on the desired point, moving along the desired course: the position loop adds nothing
+    d = Reference(v=20.0, vy=vy, r=r, psi=math.atan2(vy, 20.0), dpsi=r)
     out = h.step(measured=m, desired=d)
     assert out["command"].torque == pytest.approx(torque, rel=1e-9)
     assert out["command"].steer == pytest.approx(0.02, rel=1e-9)
@@ -237,7 +248,7 @@ def _record(T):
 
 @pytest.fixture(scope="module")
 def drive():
-    # 14 s: the start straight, the 150 m corner at 0.6 g, the braking into the 60 m corner
+    # 14 s: the start straight, the 150 m corner at 0.45 g, the braking into the 60 m corner
     return _record(14.0)
 
 
@@ -268,7 +279,7 @@ def _follow(cls, samples, params=None):
 
 def test_recorded_drive_reaches_the_asked_lateral_acceleration(drive):
     ay = np.array([s.value.ay for s in drive])
-    assert 0.5 * 9.81 < np.abs(ay).max() < 0.75 * 9.81
+    assert 0.45 * 9.81 < np.abs(ay).max() < 0.6 * 9.81  # the 0.45 g profile, corner entries overshoot
     tr = make_track()
     # the driver stays near the track centre line (pure pursuit cuts corners a little)
     off = []
@@ -290,6 +301,9 @@ def test_pid_and_flatness_baselines_stay_on_the_road(drive):
     assert ey.max() < 2.0 and ev.max() < 1.5
     ey_f, ev_f = _follow(FlatnessController, drive)
     assert ev_f.max() < 0.3  # speed: model-based with an integral
-    assert ey_f.max() < 3.0  # no position feedback (as the paper's flat outputs)
+    assert ey_f.max() < 0.5  # with the outer position loop (without it: metres, as the paper's)
     ey_m, _ = _follow(ModelFreeController, drive)
-    assert ey_m.max() < 0.2 * min(ey.max(), ey_f.max())  # MFC best, as in the paper
+    assert ey_m.max() < 0.5 * min(ey.max(), ey_f.max())  # MFC best, as in the paper
+    # the paper's flat outputs alone (no position loop) drift away from the path
+    ey_np, _ = _follow(FlatnessController, drive, {"position": {"kp": 0.0, "kd": 0.0}})
+    assert ey_np.max() > 5 * ey_f.max()

@@ -74,13 +74,13 @@ def test_test_track_is_a_closed_circuit_of_the_asked_size():
     assert d[sep > 60.0].min() > 20.0
 
 
-@pytest.mark.parametrize("variant,g_peak", [("normal", 0.6), ("hard", 0.8)])
-def test_speed_profile_peak_lateral_acceleration_and_ellipse(variant, g_peak):
+@pytest.mark.parametrize("variant,g_peak,v_low", [("normal", 0.45, 13.2), ("hard", 0.8, 15.0)])
+def test_speed_profile_peak_lateral_acceleration_and_ellipse(variant, g_peak, v_low):
     tr = make_track(variant)
     v = tr.v
     ay = v**2 * np.abs(tr.kappa)
     assert ay.max() / G == pytest.approx(g_peak, rel=1e-6)
-    assert v.min() >= 15.0 - 1e-9 and v.max() <= 30.0 + 1e-9
+    assert v.min() >= v_low - 1e-9 and v.max() <= 30.0 + 1e-9
     assert v.max() == pytest.approx(30.0)
     assert v[0] == pytest.approx(v[-1], abs=1e-9)  # periodic over the lap
     # friction ellipse (ax / ax_lim)^2 + (ay / ay_max)^2 <= 1 (up to the grid discretisation)
