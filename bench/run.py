@@ -4,8 +4,9 @@
     python bench/run.py --quick    # fewer ticks and repeats
 
 Prints a table and, as its last line, one JSON object with the medians:
-raw_zenoh_roundtrip_us, runtime_roundtrip_us, loop_hz_multi, loop_hz_single, recorder_msgs_per_s
-(and the ratios). Benchmarks are never timed assertions in tests: this is where speed is measured.
+raw_zenoh_roundtrip_us (and _tuned), runtime_roundtrip_us, loop_hz_multi (and _pinned),
+loop_hz_single, recorder_msgs_per_s, sil_realtime_factor_single/_multi, step_us per component,
+and the ratios. Benchmarks are never timed assertions in tests: this is where speed is measured.
 """
 
 from __future__ import annotations
@@ -92,6 +93,8 @@ def recorder_writer_rate(n_msgs: int) -> float:
     with tempfile.TemporaryDirectory() as d:
         rec = Recorder("recorder", Recorder.Params(path=pathlib.Path(d) / "w.mcap"))
         topics = {f"burst/o{i}": Count for i in range(8)}
+        from dataflow.component import Input
+        rec.inputs_spec = {t: Input(None, "fifo") for t in topics}
         rec.run_info({"topics": topics, "metadata": {}})
         rec.setup()
         per_tick = [Sample(0, 0, Count(n=i)) for i in range(8)]
@@ -102,6 +105,39 @@ def recorder_writer_rate(n_msgs: int) -> float:
             rec.step(k, Inputs({t: [samples[i]] for i, t in enumerate(topics)}))
         rec.teardown()
         return ticks * 8 / (time.perf_counter() - t0)
+
+
+def sil_factor(multi: bool, seconds: float) -> float:
+    """Simulated seconds per wall second of graphs/sil.yaml (recording on, as a user runs it)."""
+    from dataflow.graph import load_graph
+    with tempfile.TemporaryDirectory() as d:
+        g = load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={seconds}s"])
+        r = (run_multi if multi else run_single)(g, record_path=pathlib.Path(d) / "s.mcap", progress=False)
+        assert r.status == "completed", r.error
+        return r.realtime_factor
+
+
+def step_costs(ticks: int = 4000) -> dict[str, float]:
+    """Median cost of one step [us] of each SIL component, from a recorded run's samples."""
+    from dataflow.graph import load_graph
+    from dataflow.runtime import build_nodes
+    from dataflow.executor import Executor
+    g = load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={ticks * 5}ms"]).without_recorder()
+    nodes = build_nodes(g)
+    ex = Executor(nodes, g.clock.n_ticks)
+    ex.connect_local()
+    for n in nodes:
+        n.comp.setup()
+        n.comp.reset()
+    cost = {n.name: [] for n in nodes}
+    clock = time.perf_counter_ns
+    while not ex.done:
+        for n in nodes:
+            if n.ready() and not n.done:
+                t0 = clock()
+                n.run_tick()
+                cost[n.name].append(clock() - t0)
+    return {k: statistics.median(v) / 1e3 for k, v in cost.items()}
 
 
 def med(xs):
@@ -116,44 +152,61 @@ def main(argv=None) -> int:
     reps = args.repeats or (2 if args.quick else 3)
     ticks_multi = 3000 if args.quick else 10000
     ticks_single = 20000 if args.quick else 100000
-    from zenoh_raw import run_raw_roundtrip
-    raw, rt, lm, ls, lpm, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], []
+    from zenoh_raw import RECOMMENDED, run_raw_roundtrip
+    raw, raw_t, rt, lm, lmp, ls, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], [], []
+    sil_s, sil_m = [], []
+    sil_seconds = 10.0 if args.quick else 53.0
     for _ in range(reps):     # interleaved, so drift on this shared machine hits all alike
         raw.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200)["raw_zenoh_roundtrip_us"])
-        hz = loop_hz(PINGPONG, ticks_multi, multi=True)
-        rt.append(1e6 / hz)
-        lpm.append(hz)
+        raw_t.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200, variant=RECOMMENDED)["raw_zenoh_roundtrip_us"])
+        rt.append(1e6 / loop_hz(PINGPONG, ticks_multi, multi=True))
         lm.append(loop_hz(PLANT_LOOP, ticks_multi, multi=True))
+        lmp.append(loop_hz(PLANT_LOOP, ticks_multi, multi=True, cpus=PINNED))
         ls.append(loop_hz(PLANT_LOOP, ticks_single, multi=False))
         rec_local.append(recorder_rate(ticks_single // 4, remote=False))
         rec_remote.append(recorder_rate(ticks_multi, remote=True))
         rec_writer.append(recorder_writer_rate(200_000 if not args.quick else 50_000))
+        sil_s.append(sil_factor(False, sil_seconds))
+        sil_m.append(sil_factor(True, sil_seconds))
+    costs = step_costs(2000 if args.quick else 6000)
     res = {
         "raw_zenoh_roundtrip_us": round(med(raw), 1),
+        "raw_zenoh_roundtrip_tuned_us": round(med(raw_t), 1),
         "runtime_roundtrip_us": round(med(rt), 1),
         "runtime_over_raw": round(med(rt) / med(raw), 3),
+        "runtime_over_raw_tuned": round(med(rt) / med(raw_t), 3),
         "loop_hz_multi": round(med(lm)),
+        "loop_hz_multi_pinned": round(med(lmp)),
         "loop_hz_single": round(med(ls)),
         "recorder_msgs_per_s": round(med(rec_local)),
         "recorder_msgs_per_s_remote": round(med(rec_remote)),
         "recorder_writer_msgs_per_s": round(med(rec_writer)),
+        "sil_realtime_factor_single": round(med(sil_s), 1),
+        "sil_realtime_factor_multi": round(med(sil_m), 1),
+        "step_us": {k: round(v, 2) for k, v in costs.items()},
         "repeats": reps,
         "machine": f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}",
         "date": time.strftime("%Y-%m-%d"),
     }
     rows = [
-        ("raw_zenoh_roundtrip_us", "bare zenoh ping-pong, 2 processes", raw, "us"),
+        ("raw_zenoh_roundtrip_us", "bare zenoh ping-pong, 2 processes, default config", raw, "us"),
+        ("raw_zenoh_roundtrip_tuned_us", "the same, lowlatency + handover (the runtime's config)", raw_t, "us"),
         ("runtime_roundtrip_us", "ping/pong components, 2 worker processes", rt, "us"),
         ("loop_hz_multi", "plant <-> PI controller, 2 workers + clock", lm, "Hz"),
+        ("loop_hz_multi_pinned", "the same, both workers on CPU 0 (cpus:)", lmp, "Hz"),
         ("loop_hz_single", "the same loop, --single-process", ls, "Hz"),
         ("recorder_msgs_per_s", "8 topics/tick into the recorder, 1 process", rec_local, "msg/s"),
         ("recorder_msgs_per_s_remote", "the same, recorder in its own process", rec_remote, "msg/s"),
         ("recorder_writer_msgs_per_s", "the recorder's write path alone", rec_writer, "msg/s"),
+        ("sil_realtime_factor_single", f"graphs/sil.yaml, {sil_seconds:g} s, --single-process", sil_s, "x"),
+        ("sil_realtime_factor_multi", f"graphs/sil.yaml, {sil_seconds:g} s, 3 workers", sil_m, "x"),
     ]
     print(f"{'metric':<28} {'median':>12} {'min':>12} {'max':>12}  unit   what")
     for key, what, xs, unit in rows:
         print(f"{key:<28} {med(xs):>12.1f} {min(xs):>12.1f} {max(xs):>12.1f}  {unit:<6} {what}")
-    print(f"runtime / raw round trip: {res['runtime_over_raw']:.3f}")
+    print(f"runtime / raw round trip: {res['runtime_over_raw']:.3f} (default config), "
+          f"{res['runtime_over_raw_tuned']:.3f} (same config as the runtime)")
+    print("step cost [us, median]: " + ", ".join(f"{k} {v:.1f}" for k, v in costs.items()))
     print(json.dumps(res))
     return 0
 

@@ -435,13 +435,16 @@ def pid_stable_on_bicycle(kp: float, ki: float, kd: float, tf: float = 0.02,
 #: filtered derivative tf = 20 ms).  Ziegler-Nichols' oscillation method has no critical gain on
 #: this plant (P-only on e_y is unstable at every gain, see :func:`p_only_lateral_is_unstable`),
 #: so the gains come from pole placement on the double-integrator approximation near 20 m/s,
-#: b = C_f / m = 1.09 m/s^2 per degree, (s^2 + 2 zeta wn s + wn^2)(s + p_i), pushed to the
-#: fastest design of a grid (wn 1.5-5 rad/s, zeta 0.7-2, p_i 0.3-1 rad/s) that stays stable on
-#: the linear bicycle (:func:`pid_stable_on_bicycle`: 10-30 m/s, cornering stiffness +-30 %,
-#: 1-tick delay): wn = 5 rad/s, zeta = 2, p_i = 0.5 rad/s, i.e. Kp = 32.09, Ki = 11.46,
-#: Kd = 18.79 (real poles -1.3, -18.7, -0.5 rad/s on the design model).  A baseline, not a straw
-#: man: e_y about 12 cm on the 0.51 g drive (2 m with the slow retune above); the price is the
-#: gain on position noise, 0.32 deg of steer per cm.
+#: b = C_f / m = 1.09 m/s^2 per degree, (s^2 + 2 zeta wn s + wn^2)(s + p_i), wn = 5 rad/s,
+#: zeta = 2, p_i = 0.5 rad/s: Kp = 32.09, Ki = 11.46, Kd = 18.79.  Why these: the real poles
+#: -1.34 and -18.7 rad/s put the dominant closed-loop pole at the MFC's natural frequency
+#: (1.38 rad/s; the fast one is the derivative action), so the baseline is asked for the MFC's
+#: bandwidth; and it is the lowest-gain zeta = 2 design that stays stable on the linear bicycle
+#: (:func:`pid_stable_on_bicycle`: 10-30 m/s, cornering stiffness +-30 %, 1-tick delay; wn = 4
+#: is not: at 30 m/s the yaw mode needs the derivative gain).  Higher gains are stable too and
+#: track better on a noise-free plant (docs/results.md), at the price of steering on position
+#: noise (Kp = 32 deg/m already turns 1 cm into 0.32 deg).  A baseline, not a straw man: e_y
+#: about 12 cm on the 0.51 g drive, against 2 m for the slow retune above.
 PID_RETUNED_LATERAL = {k: round(v, 3) for k, v in pole_placement_pid(
     1.0e5 / 1600.0 * RAD_PER_DEG, 5.0, 2.0, 0.5).items()}
 

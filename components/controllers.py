@@ -214,9 +214,10 @@ class PIDLateral:
     """Lateral-deviation PID [deg per m ...] on e = -e_y.
 
     Defaults: the retuned baseline (Kp 32.086, Ki 11.459, Kd 18.793: poles wn 5 rad/s, zeta 2
-    and -0.5 rad/s on e'' = b u with b = 1.09 per degree, the fastest design of a grid that stays
-    stable on the linear bicycle at 10-30 m/s with +-30 % cornering stiffness; see
-    ``components.control.PID_RETUNED_LATERAL``); derivative filter 20 ms.  The first retune
+    and -0.5 rad/s on e'' = b u with b = 1.09 per degree, i.e. real poles -1.34 (the MFC's
+    bandwidth), -18.7 and -0.5 rad/s; the lowest-gain zeta = 2 design stable on the linear bicycle
+    at 10-30 m/s with +-30 % cornering stiffness; see ``components.control.PID_RETUNED_LATERAL``);
+    derivative filter 20 ms.  The first retune
     (``PID_SLOW_LATERAL``: Kp 2.336, Ki 0.539, Kd 2.072) lets e_y reach 2 m.  The paper's gains
     (kp 0.95, ki 46, kd 0.36) are accepted and diverge (b Kp Kd < Ki).
     """

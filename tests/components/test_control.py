@@ -11,6 +11,8 @@ from components.control import (
     PID_PAPER_LATERAL,
     PID_PAPER_LONGITUDINAL,
     PID_RETUNED_LATERAL,
+    PID_RETUNED_LONGITUDINAL,
+    PID_SLOW_LATERAL,
     BicycleParams,
     FlatnessGains,
     bicycle3dof_derivative,
@@ -25,6 +27,9 @@ from components.control import (
     lateral_pid_spectral_radius,
     p_only_lateral_is_unstable,
     path_errors,
+    pid_stable_on_bicycle,
+    pole_placement_pid,
+    pole_placement_speed_pid,
     to_command_units,
     wrap_angle,
 )
@@ -199,6 +204,28 @@ def test_lateral_pid_stability_on_the_linear_bicycle():
         assert lateral_pid_spectral_radius(v, **PID_RETUNED_LATERAL) < 1.0
     # no critical gain for Ziegler-Nichols: P-only on e_y is unstable at every gain tried
     assert p_only_lateral_is_unstable(20.0)
+
+
+def test_retuned_lateral_pid_is_the_slowest_robustly_stable_design_of_its_family():
+    b = 1.0e5 / 1600.0 * math.pi / 180.0
+    assert PID_RETUNED_LATERAL == pytest.approx(pole_placement_pid(b, 5.0, 2.0, 0.5), abs=1e-3)
+    # (s^2 + 2 zeta wn s + wn^2)(s + p) = s^3 + b Kd s^2 + b Kp s + b Ki
+    g = PID_RETUNED_LATERAL
+    np.testing.assert_allclose(np.sort(np.roots([1.0, b * g["kd"], b * g["kp"], b * g["ki"]]).real),
+                               np.sort([-10 - math.sqrt(75), -10 + math.sqrt(75), -0.5]), rtol=1e-3)
+    # stable on the linear bicycle 10-30 m/s, cornering stiffness +-30 %, 1-tick delay
+    assert pid_stable_on_bicycle(**PID_RETUNED_LATERAL, tf=0.02)
+    assert pid_stable_on_bicycle(**PID_SLOW_LATERAL, tf=0.05)
+    # a slower one of the same damping is not (the yaw mode at 30 m/s needs the derivative gain)
+    assert not pid_stable_on_bicycle(**pole_placement_pid(b, 4.0, 2.0, 0.5), tf=0.02)
+
+
+def test_retuned_speed_pid_places_a_double_pole():
+    b = 2.03
+    g = PID_RETUNED_LONGITUDINAL
+    assert g == pytest.approx(pole_placement_speed_pid(b, 6.0, 1.0, 0.1), abs=1e-3)
+    roots = np.roots([1 + b * g["kd"], b * g["kp"], b * g["ki"]])
+    np.testing.assert_allclose(roots, [-6.0, -6.0], atol=0.1)  # a double root: rounding splits it
 
 
 def test_paper_longitudinal_pid_is_stable_on_the_speed_loop():

@@ -172,3 +172,17 @@ def test_recorded_reference_errors(tmp_path):
         Harness(RecordedReference, params={"source": str(log), "origin": "nowhere"})
     with pytest.raises(ParamError):
         Harness(RecordedReference, params={})
+
+
+def test_speed_feed_forward_preview():
+    # V_x = 20 + sin(t): dv = cos(t); dv_lead is dv read `lead` seconds ahead, held at the end
+    t = np.arange(0.0, 10.0, 0.005)
+    vx = 20.0 + np.sin(t)
+    tr0 = rebuild_reference(t, vx, np.zeros_like(t))
+    np.testing.assert_array_equal(tr0.dv_lead, tr0.dv)  # no lead: the same signal
+    tr = rebuild_reference(t, vx, np.zeros_like(t), lead=0.01)
+    inner = slice(10, -10)
+    np.testing.assert_allclose(tr.dv_lead[inner], np.cos(t + 0.01)[inner], atol=1e-6)
+    np.testing.assert_allclose(tr.dv[inner], np.cos(t)[inner], atol=1e-6)
+    assert tr.dv_lead[-1] == tr.dv[-1]
+    assert tr.at(5.0)["dv_lead"] == pytest.approx(math.cos(5.01), abs=1e-6)
