@@ -100,9 +100,12 @@ class MFCLongitudinal:
 class MFCLateral:
     """iPD on e_y; alpha [m/s^2 per deg]; s^2 + kd s + kp (paper: wn 1.38 rad/s, zeta 0.18).
 
-    Measured on the 10-DoF plant at mu = 1: the paper's alpha 1.95 follows the ~0.66 g drive
-    within 12 cm but loses the ~0.83 g ("hard") drive near the grip limit; alpha 1.0 follows
-    both (6 cm / 18 cm against the rebuilt reference).
+    The paper's numbers, with u2 in road-wheel degrees: the plant's instantaneous gain is
+    C_f / m = 1.09 m/s^2 per degree, so alpha 1.95 is 1.8 times it (the well-behaved side).
+    Measured on the 10-DoF plant with tau_lat = 15 ms (docs/results.md): 6.3 cm at mu = 1 and
+    6.9 cm at mu = 0.7 on the normal drive (peak 0.51 g), 0.38 m on the hard one (0.84 g);
+    alpha 1.0 (matched) gives 3.2 cm.  The paper's alpha 1.95 per steering-wheel radian (0.545
+    per road-wheel degree, half the plant's gain) chatters (steering rate RMS 66 deg/s).
     """
 
     alpha: float = MFC_LATERAL["alpha"]

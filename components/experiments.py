@@ -116,9 +116,17 @@ def cases(groups: set[str]) -> list[Case]:
                                           "controller.lateral.kd=0.36", "controller.lateral.tf=0.05"),
              "PID, the paper's lateral gains (Kp 0.95, Ki 46, Kd 0.36)"),
         ]
+        noisy = NOISE["all channels"]
+        s += [
+            ("noise_pid", "pid", noisy, "PID, observer noise (all channels)"),
+            ("noise_flat", "flat", noisy, "flat, observer noise (all channels)"),
+            ("noise_mfc", "mfc", noisy, "MFC (tau_lat 15 ms), observer noise (all channels)"),
+            ("noise_mfc250", "mfc", noisy + ("estimator.tau_lat=0.25", "estimator.tau_long=0.05"),
+             "MFC, tau_lat 250 ms / tau_long 50 ms, observer noise (all channels)"),
+        ]
         for mu in (1.0, 0.7):
             for name, k, sets, label in s:
-                if mu == 0.7 and name.startswith(("pid_paper", "mfc_tau", "mfc_nolead", "pid_slow")):
+                if mu == 0.7 and name.startswith(("pid_paper", "mfc_tau", "mfc_nolead", "pid_slow", "noise")):
                     continue
                 out.append(Case(f"sens_{name}_mu{mu:g}", k, sets + (f"vehicle.mu={mu}",), "sens",
                                 label=label, info={"mu": mu}))

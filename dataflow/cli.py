@@ -96,7 +96,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not replace:
         return _fail("--replace: name the components whose outputs come from the log (e.g. reference)")
     g = replay_graph(args.log, through=args.through, replace=replace, start=args.start, end=args.end,
-                     topics=args.topics, remap=args.remap, sets=args.set, mode=args.mode, speed=args.speed)
+                     topics=args.topics, remap=args.remap, sets=args.set, mode=args.mode, speed=args.speed,
+                     loop=args.loop, duration=args.duration)
     return _run_graph(g, args, single=not args.multi_process)
 
 
@@ -254,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true")
     p.add_argument("--mode", choices=["sim", "realtime"])
     p.add_argument("--speed", type=float)
+    p.add_argument("--loop", action="store_true", help="replay the window over and over (until --duration or Ctrl-C)")
+    p.add_argument("--duration", help="how long to run (simulated), e.g. 120s")
     p.add_argument("--start", help="first time to replay (log time, e.g. 12.5s)")
     p.add_argument("--end", help="last time to replay (log time)")
     p.add_argument("--topics", nargs="+", metavar="PATTERN", help="replay only these topics")

@@ -45,6 +45,8 @@ class Player(Component):
         log: pathlib.Path
         topics: dict[str, str] = dataclasses.field(default_factory=dict)   # output port -> log topic
         period_ns: int = 0        # the replay clock's period (to map publish times to ticks)
+        loop_start_ns: int = 0    # --loop: the window [loop_start, loop_start + loop_ns) replays
+        loop_ns: int = 0          # over and over, its times shifted by a loop span each time (0: no loop)
 
     @classmethod
     def ports_for(cls, params: "Player.Params") -> tuple[dict, dict]:
@@ -92,6 +94,14 @@ class Player(Component):
         self._block = (a, b)
 
     def step(self, now: int, inputs: Any) -> dict[str, Sample]:
+        p = self.params
+        if p.loop_ns:
+            shift = (now - p.loop_start_ns) // p.loop_ns * p.loop_ns
+            out = self._step(now - shift)
+            return {k: Sample(s.t + shift, s.seq, s.value) for k, s in out.items()} if shift else out
+        return self._step(now)
+
+    def _step(self, now: int) -> dict[str, Sample]:
         jumped = self._last_now is None or now != self._last_now + self.period_ns
         self._last_now = now
         if self._block is None or not (self._block[0] <= now < self._block[1]) or jumped:
@@ -120,7 +130,8 @@ def graph_from_log(log: str | pathlib.Path) -> tuple[str, pathlib.Path, dict]:
 def replay_graph(log: str | pathlib.Path, *, through: str | pathlib.Path | None = None,
                  replace: list[str], start: str | float | None = None, end: str | float | None = None,
                  topics: list[str] | None = None, remap: list[str] | None = None,
-                 sets: list[str] | None = None, mode: str | None = None, speed: float | None = None) -> Graph:
+                 sets: list[str] | None = None, mode: str | None = None, speed: float | None = None,
+                 loop: bool = False, duration: str | None = None) -> Graph:
     """The rewritten graph: players for ``replace``, the rest of ``through`` (or the log's graph)."""
     log = pathlib.Path(log).resolve()
     info = log_info(log)
@@ -168,6 +179,8 @@ def replay_graph(log: str | pathlib.Path, *, through: str | pathlib.Path | None 
             raise GraphError("--topics", None, name, f"the topic filter leaves no topic of {name!r} to replay")
         new = {"type": "dataflow.replay:Player",
                "params": {"log": str(log), "topics": ports, "period_ns": period}}
+        if loop:
+            new["params"].update(loop_start_ns=t_start, loop_ns=t_end - t_start + period)
         if "process" in comps[name]:
             new["process"] = comps[name]["process"]
         if "host" in comps[name]:
@@ -176,6 +189,10 @@ def replay_graph(log: str | pathlib.Path, *, through: str | pathlib.Path | None 
     clock = dict(data.get("clock") or {})
     clock["start"] = f"{t_start}ns"
     clock["duration"] = f"{t_end - t_start + period}ns"
+    if duration is not None:
+        clock["duration"] = duration
+    elif loop:
+        clock["duration"] = "1000000h"   # until stopped (Ctrl-C, SIGTERM) or --duration
     if mode:
         clock["mode"] = mode
     if speed:

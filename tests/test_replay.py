@@ -234,3 +234,16 @@ def test_player_controls_step_a_paused_replay_tick_by_tick(demo_log, tmp_path, m
     assert [m[1] for m in ys[:4]] == [0, 5_000_000, 10_000_000, 5_000_000_000]
     orig = {m[1]: m[4] for m in msgs(demo_log) if m[0] == "plant/y"}
     assert ys[3][4] == orig[5_000_000_000]
+
+
+def test_loop_replays_the_window_again_with_times_that_keep_increasing(demo_log, tmp_path):
+    g = replay_graph(demo_log, replace=["setpoint", "plant"], start="1s", end="2s", loop=True, duration="3s")
+    out = tmp_path / "loop.mcap"
+    assert run_single(g, record_path=out, progress=False).status == "completed"
+    ys = [m for m in msgs(out) if m[0] == "setpoint/r"]
+    ts = [m[1] for m in ys]
+    assert ts == sorted(ts) and len(ts) == 600 and ts[0] == 1_000_000_000
+    orig = {m[1]: m[4] for m in msgs(demo_log) if m[0] == "setpoint/r"}
+    span = 1_005_000_000                      # the window [1 s, 2 s] and one tick
+    for m in ys:                              # every sample is the recorded one, a whole span later
+        assert m[4] == orig[1_000_000_000 + (m[1] - 1_000_000_000) % span]
