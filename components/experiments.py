@@ -1,6 +1,6 @@
 """Every SIL case of ``docs/results.md``, run, tabulated and plotted with one command::
 
-    python -m components.experiments [--out results] [--jobs 2] [--only main,hard,tau,sens]
+    python -m components.experiments [--out logs/experiments] [--jobs 2] [--only main,hard,tau,sens]
                                      [--figures docs/figures]
 
 Each case is one run of ``graphs/sil.yaml`` (MFC), ``graphs/sil_pid.yaml`` or
@@ -245,8 +245,9 @@ def tau_figure(ms: list[dict], path: pathlib.Path, dpi: int = 80) -> pathlib.Pat
     lost = sorted({m["tau"] for m in rows if m["lost_path_at_s"] is not None})
     lost_by = {t: ", ".join(m["noise"] for m in rows if m["tau"] == t and m["lost_path_at_s"] is not None)
                for t in lost}
+    a1.set_ylim(0.01, 3.0)
     for t in lost:
-        a1.annotate(f"lost: {lost_by[t]}", (t * 1000, 0.05), fontsize=6, ha="center", va="bottom",
+        a1.annotate(f"lost: {lost_by[t]}", (t * 1000, 0.012), fontsize=6, ha="left", va="bottom",
                     rotation=90)
     from matplotlib.ticker import NullFormatter
     for a, yl in ((a1, "max |e_y| vs rebuilt ref. [m]"), (a2, "RMS steering rate [deg/s]")):
@@ -285,7 +286,7 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path) -> 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m components.experiments", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="results", help="output folder (logs/, tables.md, results.json)")
+    ap.add_argument("--out", default="logs/experiments", help="output folder (logs/, tables.md, results.json)")
     ap.add_argument("--figures", default=None, help="figure folder (default OUT/figures)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--only", default="main,hard,tau,sens", help="comma-separated groups")

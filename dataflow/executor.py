@@ -184,7 +184,7 @@ class Node:
                     t, msg = int(v.t), v.value
                 else:
                     t, msg = now, v
-                if type(msg) is not out.type:
+                if type(msg) is not out.type and not _same_schema(type(msg), out.type):
                     raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
                                     f"got {type(msg).__name__}")
                 s = Sample(t, out.seq, msg)
@@ -193,6 +193,10 @@ class Node:
                 b.push(k, s)
             if out.remote is not None:
                 out.remote(k, s)
+
+
+def _same_schema(a: type, b: type) -> bool:
+    return (getattr(a, "schema_name", None), getattr(a, "schema_text", None)) == (b.schema_name, b.schema_text)
 
 
 def _match(syncs: list[InBuffer]) -> dict[str, Sample] | None:

@@ -519,7 +519,9 @@ def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
                               f"{e.src} ({src.cls.__name__}) has no output {e.src_port!r} "
                               f"(outputs: {', '.join(src.outputs) or 'none'})")
             want = c.input_ports[e.port].type
-            if want is not None and out.type is not want:
+            # the same schema is the same type (a replay's player builds its port types from the
+            # log's schemas, possibly before the component's module is imported)
+            if want is not None and (out.type.schema_name, out.type.schema_text) != (want.schema_name, want.schema_text):
                 raise ctx.err(ipath, f"type mismatch: {e.topic} carries {out.type.schema_name}, "
                               f"{c.name}.{e.port} expects {want.schema_name}")
 

@@ -166,7 +166,10 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                     pass
                 ep = _read_endpoint(w, deadline)
                 if ep is None:
-                    code = w.poll()
+                    try:
+                        code = w.wait(2.0)
+                    except subprocess.TimeoutExpired:
+                        code = None
                     comps = ", ".join(groups[proc])
                     raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
                                  + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
