@@ -117,6 +117,26 @@ def sil_factor(multi: bool, seconds: float) -> float:
         return r.realtime_factor
 
 
+def replay_and_compare(seconds: float) -> tuple[float, float]:
+    """Open-loop replay of a SIL log through the MFC (single process): simulated s per wall s;
+    and `compare` of two such logs: messages (both logs) per second."""
+    from dataflow.compare import compare_logs
+    from dataflow.graph import load_graph
+    from dataflow.log import log_info
+    from dataflow.replay import replay_graph
+    with tempfile.TemporaryDirectory() as d:
+        a, b = pathlib.Path(d) / "a.mcap", pathlib.Path(d) / "b.mcap"
+        run_single(load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={seconds}s"]), record_path=a,
+                   progress=False)
+        g = replay_graph(a, through=ROOT / "graphs" / "sil.yaml", replace=["vehicle", "observer", "reference"])
+        r = run_single(g, record_path=b, progress=False)
+        assert r.status == "completed", r.error
+        n = log_info(a).messages + log_info(b).messages
+        t0 = time.perf_counter()
+        compare_logs(a, b)
+        return r.realtime_factor, n / (time.perf_counter() - t0)
+
+
 def step_costs(ticks: int = 4000) -> dict[str, float]:
     """Median cost of one step [us] of each SIL component, from a recorded run's samples."""
     from dataflow.graph import load_graph
@@ -154,7 +174,7 @@ def main(argv=None) -> int:
     ticks_single = 20000 if args.quick else 100000
     from zenoh_raw import RECOMMENDED, run_raw_roundtrip
     raw, raw_t, rt, lm, lmp, ls, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], [], []
-    sil_s, sil_m = [], []
+    sil_s, sil_m, rep, cmp_ = [], [], [], []
     sil_seconds = 10.0 if args.quick else 53.0
     for _ in range(reps):     # interleaved, so drift on this shared machine hits all alike
         raw.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200)["raw_zenoh_roundtrip_us"])
@@ -168,6 +188,9 @@ def main(argv=None) -> int:
         rec_writer.append(recorder_writer_rate(200_000 if not args.quick else 50_000))
         sil_s.append(sil_factor(False, sil_seconds))
         sil_m.append(sil_factor(True, sil_seconds))
+        f, c = replay_and_compare(10.0 if args.quick else 60.0)
+        rep.append(f)
+        cmp_.append(c)
     costs = step_costs(2000 if args.quick else 6000)
     res = {
         "raw_zenoh_roundtrip_us": round(med(raw), 1),
@@ -183,6 +206,8 @@ def main(argv=None) -> int:
         "recorder_writer_msgs_per_s": round(med(rec_writer)),
         "sil_realtime_factor_single": round(med(sil_s), 1),
         "sil_realtime_factor_multi": round(med(sil_m), 1),
+        "replay_realtime_factor": round(med(rep), 1),
+        "compare_msgs_per_s": round(med(cmp_)),
         "step_us": {k: round(v, 2) for k, v in costs.items()},
         "repeats": reps,
         "machine": f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}",
@@ -200,6 +225,8 @@ def main(argv=None) -> int:
         ("recorder_writer_msgs_per_s", "the recorder's write path alone", rec_writer, "msg/s"),
         ("sil_realtime_factor_single", f"graphs/sil.yaml, {sil_seconds:g} s, --single-process", sil_s, "x"),
         ("sil_realtime_factor_multi", f"graphs/sil.yaml, {sil_seconds:g} s, 3 workers", sil_m, "x"),
+        ("replay_realtime_factor", "open-loop replay of a SIL log through the MFC, 1 process", rep, "x"),
+        ("compare_msgs_per_s", "dataflow compare of two SIL logs", cmp_, "msg/s"),
     ]
     print(f"{'metric':<28} {'median':>12} {'min':>12} {'max':>12}  unit   what")
     for key, what, xs, unit in rows:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .log import LogError, log_info, raw_messages
+from .log import LogError, fast_messages, log_info
 from .message import message_type_from_schema
 
 __all__ = ["SignalDiff", "compare_logs", "load_signals", "parse_tolerances"]
@@ -60,20 +60,21 @@ def _dtype(cls) -> np.dtype:
 
 def load_signals(path, topics: list[str] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{topic: (times [ns] int64 array, structured array of the decoded messages)}."""
-    times: dict[str, list[int]] = {}
-    datas: dict[str, list[bytes]] = {}
-    types: dict[str, Any] = {}
-    for topic, schema, msg in raw_messages(path, topics):
-        if topic not in types:
-            types[topic] = message_type_from_schema(schema.name, schema.data.decode())
-            times[topic], datas[topic] = [], []
-        times[topic].append(msg.log_time)
-        datas[topic].append(msg.data)
+    from .log import _summary, _check
+    s = _summary(_check(path))
+    types = {ch.topic: message_type_from_schema(s.schemas[ch.schema_id].name, s.schemas[ch.schema_id].data.decode())
+             for ch in s.channels.values() if topics is None or ch.topic in topics}
+    msgs = fast_messages(path, list(types))
+    times = {t: [m[0] for m in v] for t, v in msgs.items()}
     out = {}
     for topic, cls in types.items():
-        buf = b"".join(datas[topic])
+        if not msgs.get(topic):
+            continue
+        buf = b"".join(m[3] for m in msgs[topic])
         arr = np.frombuffer(buf, dtype=_dtype(cls)) if buf else np.zeros(0, dtype=_dtype(cls))
-        out[topic] = (np.asarray(times[topic], dtype=np.int64), arr)
+        t = np.asarray(times[topic], dtype=np.int64)
+        order = np.argsort(t, kind="stable")     # read in file order (faster); sort by time here
+        out[topic] = (t[order], arr[order])
     return out
 
 

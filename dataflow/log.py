@@ -41,8 +41,9 @@ def _check(path: str | pathlib.Path):
 
 
 def raw_messages(path: str | pathlib.Path, topics: list[str] | None = None, start: int | None = None,
-                 end: int | None = None) -> Iterator[tuple[str, Any, Any]]:
-    """(topic, schema, mcap message) in log-time order; ``end`` is exclusive."""
+                 end: int | None = None, *, time_order: bool = True) -> Iterator[tuple[str, Any, Any]]:
+    """(topic, schema, mcap message) in log-time order (file order if not ``time_order``: faster);
+    ``end`` is exclusive."""
     p = _check(path)
     with open(p, "rb") as f:
         r = _reader(f)
@@ -51,7 +52,7 @@ def raw_messages(path: str | pathlib.Path, topics: list[str] | None = None, star
             kw["starting_at"] = max(0, start)
         if end is not None:
             kw["ending_before"] = end
-        for schema, channel, msg in r.iter_messages(topics=topics, log_time_order=True, **kw):
+        for schema, channel, msg in r.iter_messages(topics=topics, log_time_order=time_order, **kw):
             yield channel.topic, schema, msg
 
 
@@ -157,3 +158,88 @@ def log_info(path: str | pathlib.Path) -> LogInfo:
                 ti.last = ci.message_end_time if ti.last is None else max(ti.last, ci.message_end_time)
         info.metadata = {m.name: dict(m.metadata) for m in r.iter_metadata()}
     return info
+
+
+# ---------------------------------------------------------------------------------------------
+# A fast path for bulk reads (replay, compare): the mcap package's reader parses every record of
+# every chunk through a generic stream (about 10 us a record); this one uses the summary's chunk
+# index to pick the chunks that overlap the window and walks their records with struct.
+
+import struct as _struct
+import zlib as _zlib
+
+_REC = _struct.Struct("<BQ")
+_MSG = _struct.Struct("<HIQQ")
+_summaries: dict[tuple[str, float, int], Any] = {}
+
+
+def _summary(path: pathlib.Path):
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime, st.st_size)
+    s = _summaries.get(key)
+    if s is None:
+        with open(path, "rb") as f:
+            s = _reader(f).get_summary()
+        if s is None:
+            raise LogError(f"{path}: the log has no summary section; `dataflow recover {path} OUT.mcap`")
+        if len(_summaries) > 32:
+            _summaries.clear()
+        _summaries[key] = s
+    return s
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+        return lz4.frame.decompress(data)
+    raise LogError(f"unsupported chunk compression {compression!r}")
+
+
+def fast_messages(path: str | pathlib.Path, topics: list[str] | None = None, start: int | None = None,
+                  end: int | None = None) -> dict[str, list[tuple[int, int, int, bytes]]]:
+    """{topic: [(log_time, publish_time, sequence, data), ...]} in file order, for the messages of
+    ``topics`` (all by default) with start <= log_time < end."""
+    p = _check(path)
+    s = _summary(p)
+    want = {cid: ch.topic for cid, ch in s.channels.items() if topics is None or ch.topic in topics}
+    out: dict[str, list] = {t: [] for t in want.values()}
+    lo = -1 if start is None else start
+    hi = (1 << 64) if end is None else end
+    unpack_rec, unpack_msg = _REC.unpack_from, _MSG.unpack_from
+    with open(p, "rb") as f:
+        for ci in s.chunk_indexes:
+            if ci.message_end_time < lo or ci.message_start_time >= hi:
+                continue
+            if not any(c in want for c in ci.message_index_offsets):
+                continue
+            f.seek(ci.chunk_start_offset)
+            raw = f.read(ci.chunk_length)
+            op, _ = unpack_rec(raw, 0)
+            # chunk: start u64, end u64, size u64, crc u32, compression str, records u64 + bytes
+            off = 9 + 8 + 8
+            size, crc = _struct.unpack_from("<QI", raw, off)
+            off += 12
+            (clen,) = _struct.unpack_from("<I", raw, off)
+            comp = raw[off + 4: off + 4 + clen].decode()
+            off += 4 + clen
+            (rlen,) = _struct.unpack_from("<Q", raw, off)
+            off += 8
+            buf = _decompress(comp, raw[off: off + rlen], size)
+            if crc and _zlib.crc32(buf) != crc:
+                raise LogError(f"{path}: a chunk at byte {ci.chunk_start_offset} fails its CRC; "
+                               f"`dataflow recover {path} OUT.mcap`")
+            pos, n = 0, len(buf)
+            while pos < n:
+                op, length = unpack_rec(buf, pos)
+                if op == 0x05:
+                    cid, seq, lt, pt = unpack_msg(buf, pos + 9)
+                    topic = want.get(cid)
+                    if topic is not None and lo <= lt < hi:
+                        out[topic].append((lt, pt, seq, buf[pos + 31: pos + 9 + length]))
+                pos += 9 + length
+    return out

@@ -22,7 +22,7 @@ import yaml
 
 from .component import Component, Output
 from .graph import RECORDER, Graph, GraphError, parse_graph
-from .log import LogError, log_info, raw_messages, read_metadata
+from .log import LogError, fast_messages, log_info, read_metadata
 from .message import message_type_from_schema
 from .sample import Sample
 from .units import parse_duration
@@ -79,17 +79,13 @@ class Player(Component):
     def _load(self, now: int) -> None:
         """Samples published in [now, now + BLOCK_NS), indexed per port."""
         a, b = now, now + self.BLOCK_NS
-        staged: dict[str, list[tuple[int, int, Sample]]] = {p: [] for p in self.params.topics}
-        for topic, schema, msg in raw_messages(self.params.log, list(self._topics),
-                                               start=a - self.MAX_LATENCY_NS, end=b):
-            if a <= msg.publish_time < b:
-                port = self._topics[topic]
-                staged[port].append((msg.publish_time, msg.sequence,
-                                     Sample(msg.log_time, msg.sequence, self._types[port].from_bytes(msg.data))))
+        block = _block(self.params.log, a - self.MAX_LATENCY_NS, b)
         self._data = {}
-        for port, items in staged.items():
-            items.sort(key=lambda x: (x[0], x[1]))
-            self._data[port] = ([pt for pt, _, _ in items], [smp for _, _, smp in items])
+        for port, topic in self.params.topics.items():
+            cls = self._types[port]
+            items = sorted((pt, seq, lt, data) for lt, pt, seq, data in block.get(topic, ()) if a <= pt < b)
+            self._data[port] = ([it[0] for it in items],
+                                [Sample(lt, seq, cls.from_bytes(data)) for pt, seq, lt, data in items])
         self._pos = {p: 0 for p in self._data}
         self._block = (a, b)
 
@@ -117,6 +113,21 @@ class Player(Component):
                 out[port] = samples[j - 1]
             self._pos[port] = j
         return out
+
+
+_BLOCKS: dict = {}
+
+
+def _block(log: pathlib.Path, start: int, end: int) -> dict:
+    """The messages of every topic in a window of log time, shared by the players of a process
+    (one read of the file per block, not one per player)."""
+    key = (str(log), start, end)
+    got = _BLOCKS.get(key)
+    if got is None:
+        if len(_BLOCKS) >= 4:
+            _BLOCKS.clear()
+        got = _BLOCKS[key] = fast_messages(log, None, start, end)
+    return got
 
 
 def graph_from_log(log: str | pathlib.Path) -> tuple[str, pathlib.Path, dict]:
