@@ -104,8 +104,9 @@ class MFCLateral:
     C_f / m = 1.09 m/s^2 per degree, so alpha 1.95 is 1.8 times it (the well-behaved side).
     Measured on the 10-DoF plant with tau_lat = 15 ms (docs/results.md): 6.3 cm at mu = 1 and
     6.9 cm at mu = 0.7 on the normal drive (peak 0.51 g), 0.38 m on the hard one (0.84 g);
-    alpha 1.0 (matched) gives 3.2 cm.  The paper's alpha 1.95 per steering-wheel radian (0.545
-    per road-wheel degree, half the plant's gain) chatters (steering rate RMS 66 deg/s).
+    alpha 1.0 (matched) gives 3.2 cm.  Read as 1.95 per steering-wheel radian (ratio 16: 0.545
+    per road-wheel degree, half the plant's gain) it tracks within 4 cm but chatters (RMS
+    steering rate 51 deg/s against 1 deg/s), hence road-wheel degrees.
     """
 
     alpha: float = MFC_LATERAL["alpha"]
@@ -273,14 +274,20 @@ class PIDController(_Tracker):
 
 @dataclass(frozen=True)
 class FlatVehicle:
-    """Nominal bicycle of the flatness controller (SI; see control.BicycleParams)."""
+    """Nominal bicycle of the flatness controller (SI; see control.BicycleParams).
+
+    Its tires are not the plant's: linear, with axle cornering stiffnesses 20 % above the plant's
+    Dugoff axles at static load (2 x 5e4 N/rad, which also soften with slip and load transfer),
+    as a data-sheet model would be.  With the plant's own 1e5 N/rad the flatness controller's
+    e_y is 1 cm (mu = 1) to 9 cm (mu = 0.7) smaller (docs/results.md, sensitivity).
+    """
 
     m: float = 1600.0  # [kg]
     lf: float = 1.10  # [m]
     lr: float = 1.60  # [m]
     iz: float = 2900.0  # [kg.m^2]
-    cf: float = 1.0e5  # [N/rad] front axle
-    cr: float = 1.0e5  # [N/rad] rear axle
+    cf: float = 1.2e5  # [N/rad] front axle
+    cr: float = 1.2e5  # [N/rad] rear axle
     r_wheel: float = 0.30  # [m]
 
 
@@ -316,8 +323,9 @@ class FlatPosition:
     Defaults: the MFC's own lateral error dynamics, s^2 + 0.5 s + 1.9 (the paper's iPD gains,
     wn 1.38 rad/s, zeta 0.18), so that the two controllers are asked for the same e_y closed loop
     and differ only in how they obtain it (model inversion vs. ultra-local model and estimated F).
-    Better damped (kp 1.9, kd 2.76: zeta 1) the flatness controller tracks e_y about as well as
-    the MFC on dry road (``docs/results.md``, sensitivity table).
+    Better damped (kp 1.9, kd 2.76: zeta 1) the flatness controller tracks e_y within 8 cm on dry
+    road, and with a faster z2 loop (12 rad/s) within 3 cm, better than the MFC with the paper's
+    gains (``docs/results.md``, sensitivity table).
     """
 
     kp: float = 1.9  # [1/s^2]

@@ -21,8 +21,9 @@ u_{k-2} (delay 1, or ``input_source: measured``).  Measured on the 10-DoF plant 
 drive at mu = 1 (paper gains): laterally the unaligned u_{k-1} is better (11.6 cm against 15.8 cm
 on the 0.66 g drive; the one-tick lead acts like a prediction over the loop's transport delay);
 longitudinally the aligned u_{k-2} is better (the torque ramps at the actuator's rate limit through
-brake / drive transitions, and a one-tick misalignment of a ramp reads as a jump of F: 0.24 km/h
-against 0.09 km/h of peak speed error).  Hence the defaults ``input_delay_long: 1``,
+brake / drive transitions, and a one-tick misalignment of a ramp reads as a jump of F): with the
+10 ms speed preview of the reference, 0.091 against 0.100 km/h of peak speed error at
+tau_long = 25 ms, 0.091 against 0.22 km/h at 15 ms.  Hence the defaults ``input_delay_long: 1``,
 ``input_delay_lat: 0``.
 
 The alphas must be the controller's (the controller checks and fails on a mismatch).

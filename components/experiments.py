@@ -97,8 +97,12 @@ def cases(groups: set[str]) -> list[Case]:
                                     "controller.poles.lateral=4"),
              "flat as in the paper: no position loop, poles 2 / 4 rad/s"),
             ("flat_p4", "flat", ("controller.poles.lateral=4",), "flat, inner triple pole at 4 rad/s"),
+            ("flat_exact_c", "flat", ("controller.vehicle.cf=100000.0", "controller.vehicle.cr=100000.0"),
+             "flat, nominal stiffnesses = the plant's at static load (1e5 N/rad)"),
             ("mfc_alpha1", "mfc", ("controller.lateral.alpha=1.0", "estimator.alpha_lat=1.0"),
              "MFC, lateral alpha 1.0 (matched to the plant's 1.09 per deg)"),
+            ("mfc_swrad", "mfc", ("controller.lateral.alpha=0.5454", "estimator.alpha_lat=0.5454"),
+             "MFC, alpha 1.95 per steering-wheel rad (= 0.545 per road-wheel deg)"),
             ("mfc_nolead", "mfc", ("reference.lead=0", "estimator.input_delay_long=0"),
              "MFC without the speed preview and input alignment"),
             ("mfc_tau_paper", "mfc", ("estimator.tau_lat=0.025", "estimator.tau_long=0.05"),
@@ -119,6 +123,8 @@ def cases(groups: set[str]) -> list[Case]:
         noisy = NOISE["all channels"]
         s += [
             ("noise_pid", "pid", noisy, "PID, observer noise (all channels)"),
+            ("noise_pid_kin", "pid", noisy + ("controller.lateral.derivative=kinematic",),
+             "PID, derivative from the measured velocities, observer noise (all channels)"),
             ("noise_flat", "flat", noisy, "flat, observer noise (all channels)"),
             ("noise_mfc", "mfc", noisy, "MFC (tau_lat 15 ms), observer noise (all channels)"),
             ("noise_mfc250", "mfc", noisy + ("estimator.tau_lat=0.25", "estimator.tau_long=0.05"),
@@ -141,7 +147,10 @@ def run_case(case: Case, logdir: pathlib.Path) -> dict:
     from .report import load_run, metrics
 
     log = logdir / f"{case.name}.mcap"
-    g = load_graph(GRAPHS[case.kind], list(case.sets))
+    try:
+        g = load_graph(GRAPHS[case.kind], list(case.sets))
+    except Exception as exc:  # GraphError does not cross a process pool (pickling)
+        raise RuntimeError(f"case {case.name}: {exc}") from None
     t0 = time.perf_counter()
     res = run_single(g, record_path=log, progress=False)
     m = metrics(load_run(log))
@@ -163,22 +172,20 @@ def _lost(m):
 
 
 def tau_table(ms: list[dict], group: str) -> str:
+    """One row per (noise, tau): the error, the actuator activity, when the path is lost."""
     rows = [m for m in ms if m["group"] == group]
-    noises = list(dict.fromkeys(m["noise"] for m in rows))
-    by = {(m["tau"], m["noise"]): m for m in rows}
     if group == "tau_lat":
-        sub = ["e_y m", "yaw deg", "steer rate RMS deg/s", "lost"]
-        cell = lambda m: [_f(m["lat_abs_m"]), _f(m["yaw_abs_deg"]), _f(m["steer_rate_rms_dps"]), _lost(m)]  # noqa: E731
+        head = ["observer noise", "tau_lat ms", "e_y m", "yaw deg", "V_x km/h", "steer rate RMS deg/s", "lost"]
+        cell = lambda m: [_f(m["lat_abs_m"]), _f(m["yaw_abs_deg"]), _f(m["vx_abs_kmh"]),  # noqa: E731
+                          _f(m["steer_rate_rms_dps"]), _lost(m)]
     else:
-        sub = ["V_x km/h", "torque rate RMS kN.m/s", "e_y m", "lost"]
-        cell = lambda m: [_f(m["vx_abs_kmh"]), _f(m["torque_rate_rms_knms"]), _f(m["lat_abs_m"]), _lost(m)]  # noqa: E731
-    head = ["tau ms"] + [f"{n}: {c}" for n in noises for c in sub]
+        head = ["observer noise", "tau_long ms", "V_x km/h", "V_x %", "torque rate RMS kN.m/s", "e_y m", "lost"]
+        cell = lambda m: [_f(m["vx_abs_kmh"]), _f(m["vx_pct"]), _f(m["torque_rate_rms_knms"]),  # noqa: E731
+                          _f(m["lat_abs_m"]), _lost(m)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for tau in sorted({m["tau"] for m in rows}):
-        vals = [f"{tau * 1000:g}"]
-        for n in noises:
-            vals += cell(by[(tau, n)]) if (tau, n) in by else ["-"] * len(sub)
-        lines.append("| " + " | ".join(vals) + " |")
+    for n in dict.fromkeys(m["noise"] for m in rows):
+        for m in sorted((m for m in rows if m["noise"] == n), key=lambda m: m["tau"]):
+            lines.append("| " + " | ".join([n, f"{m['tau'] * 1000:g}"] + cell(m)) + " |")
     return "\n".join(lines)
 
 

@@ -66,12 +66,28 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
         if control or paused or sys.stderr.isatty():
             print(f"run {run_id} started ({'paused; ' if paused else ''}`dataflow ctl {run_id} "
                   "pause|resume|step|seek T|speed X`)", file=sys.stderr, flush=True)
-    if single:
+    host = getattr(args, "host", None)
+    if host is not None and host not in g.hosts:
+        return _fail(f"--host {host}: the graph has no such host (hosts: {', '.join(g.hosts) or 'none'})")
+    if single and host is None:
         res = run_single(g, record_path=path, argv=argv, control=control or paused, on_start=started,
                          start_paused=paused)
     else:
         from .supervisor import run_multi
-        res = run_multi(g, record_path=path, argv=argv, on_start=started, start_paused=paused)
+        if host is not None and g.record is not None:   # the log is written where the recorder is placed
+            rec_host = g.host_of(g.components["recorder"].process)
+            path = path if rec_host == host else None
+        res = run_multi(g, record_path=path, argv=argv, on_start=started, start_paused=paused, host=host,
+                        listen=getattr(args, "listen", None), connect=getattr(args, "connect", None),
+                        run_id=getattr(args, "run_id", None),
+                        start_timeout=getattr(args, "start_timeout", None) or 60.0,
+                        tick_timeout=getattr(args, "tick_timeout", None))
+    if host is not None and host != g.clock_host:
+        if res.status == "completed":
+            print(f"host {host}: run {res.run_id} completed")
+            return EXIT_OK
+        print(f"error: host {host}: run {res.run_id} {res.status}: {res.error}", file=sys.stderr)
+        return EXIT_FAILED
     return _report_run(g, res)
 
 
@@ -134,6 +150,16 @@ def cmd_recover(args: argparse.Namespace) -> int:
     where = f"stopped at byte {r.stopped_at}: {r.reason}" if r.stopped_at is not None else r.reason
     print(f"recovered {r.kept} messages on {r.channels} channel(s) into {args.out} ({where})")
     return EXIT_OK
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from .hosts import run_router
+    def ready() -> None:
+        print(f"router listening on {', '.join(args.listen)} (Ctrl-C to stop)", flush=True)
+    try:
+        return run_router(args.listen, args.connect, ready=ready, config_file=args.config)
+    except RuntimeError as exc:
+        return _fail(str(exc))
 
 
 def cmd_ctl(args: argparse.Namespace) -> int:
@@ -233,11 +259,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--single-process", action="store_true", help="run every component in this process")
     p.add_argument("--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
     p.add_argument("--paused", action="store_true", help="start paused (step with `dataflow ctl RUN step`)")
+    p.add_argument("--host", help="run only the components placed on this host of the graph's hosts:")
+    p.add_argument("--listen", nargs="+", metavar="ENDPOINT", help="extra zenoh endpoints to listen on")
+    p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="zenoh endpoints to dial (a router, hosts)")
+    p.add_argument("--run-id", help="the run id (hosts of one run must agree; default: learnt from the clock host)")
+    p.add_argument("--start-timeout", type=float, metavar="S", help="how long to wait for every component (60)")
+    p.add_argument("--tick-timeout", type=float, metavar="S", help="stop when no tick completes for S seconds")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="check a graph without running it")
     graph_args(p)
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("router", help="run a zenoh router so hosts that cannot reach each other meet")
+    p.add_argument("--listen", nargs="+", required=True, metavar="ENDPOINT", help="e.g. tcp/0.0.0.0:7447")
+    p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="other routers")
+    p.add_argument("--config", metavar="FILE", help="a zenoh config file (TLS, authentication)")
+    p.set_defaults(func=cmd_router)
 
     p = sub.add_parser("ctl", help="control a running graph: pause, resume, step [N], seek T, speed X, status")
     p.add_argument("run_id")

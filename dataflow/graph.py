@@ -96,6 +96,16 @@ class RecordSpec:
 
 
 @dataclasses.dataclass(frozen=True)
+class HostSpec:
+    """A machine of a distributed run: where its zenoh session listens and whom it dials."""
+
+    name: str
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    zenoh_config: pathlib.Path | None = None   # a zenoh config file (TLS, authentication, ...)
+
+
+@dataclasses.dataclass(frozen=True)
 class Graph:
     name: str
     file: str                    # where it was read from (for messages)
@@ -108,6 +118,15 @@ class Graph:
     data: dict                   # the plain data as run
     report: str | None = None
     cpus: dict = dataclasses.field(default_factory=dict)   # process -> CPU list (affinity)
+    hosts: dict = dataclasses.field(default_factory=dict)  # name -> HostSpec
+    clock_host: str | None = None                          # the host that keeps the clock
+
+    def host_of(self, process: str) -> str | None:
+        """The host a placement group runs on (the clock host when it names none)."""
+        for c in self.components.values():
+            if c.process == process:
+                return c.host or self.clock_host
+        return self.clock_host
 
     @property
     def topics(self) -> dict[str, type]:
@@ -301,10 +320,71 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
     if report is not None and (not isinstance(report, str) or ":" not in report):
         raise ctx.err(("report",), f"expected module:function, got {report!r}")
     cpus = _cpus(data.get("cpus"), specs, ctx)
+    hosts, clock_host = _hosts(data.get("hosts"), data.get("clock_host"), specs, base, ctx)
     text_as_run = yaml.safe_dump(data, sort_keys=False) if parsed_sets else text
     return Graph(name=name, file=file, base_dir=base, seed=seed, clock=clock, record=record,
                  components={n: specs[n] for n in order}, text=text_as_run, data=data, report=report,
-                 cpus=cpus)
+                 cpus=cpus, hosts=hosts, clock_host=clock_host)
+
+
+_HOST_KEYS = {"listen", "connect", "zenoh_config"}
+
+
+def _hosts(raw: Any, clock_host: Any, specs: dict[str, ComponentSpec], base: pathlib.Path, ctx: _Ctx
+           ) -> tuple[dict[str, HostSpec], str | None]:
+    """``hosts: {name: {listen: [...], connect: [...], zenoh_config: file}}`` and ``clock_host``."""
+    used = {c.host for c in specs.values() if c.host}
+    if raw is None:
+        if used:
+            c = next(c for c in specs.values() if c.host)
+            raise ctx.err(("components", c.name, "host"), "a component names a host, but the graph has no hosts: section")
+        if clock_host is not None:
+            raise ctx.err(("clock_host",), "clock_host needs a hosts: section")
+        return {}, None
+    if not isinstance(raw, dict) or not raw:
+        raise ctx.err(("hosts",), "expected a mapping host: {listen: [...], connect: [...]}")
+    out = {}
+    for name, h in raw.items():
+        path = ("hosts", name)
+        if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9_.-]+$", name):
+            raise ctx.err(path, "host names are letters, digits, '_', '-' or '.'")
+        h = h or {}
+        if not isinstance(h, dict):
+            raise ctx.err(path, "expected a mapping with listen, connect, zenoh_config")
+        for k in h:
+            if k not in _HOST_KEYS:
+                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_HOST_KEYS))})")
+        eps = {}
+        for k in ("listen", "connect"):
+            v = h.get(k, [])
+            v = [v] if isinstance(v, str) else v
+            if not isinstance(v, list) or not all(isinstance(e, str) and "/" in e for e in v):
+                raise ctx.err(path + (k,), f"expected a list of zenoh endpoints such as tcp/127.0.0.1:7447, got {v!r}")
+            eps[k] = tuple(v)
+        zc = h.get("zenoh_config")
+        if zc is not None:
+            if not isinstance(zc, str):
+                raise ctx.err(path + ("zenoh_config",), f"expected a file name, got {zc!r}")
+            zc = (base / zc).resolve()
+            if not zc.exists():
+                raise ctx.err(path + ("zenoh_config",), f"no such file: {zc}")
+        out[name] = HostSpec(name, eps["listen"], eps["connect"], zc)
+    for c in specs.values():
+        if c.host is not None and c.host not in out:
+            raise ctx.err(("components", c.name, "host"), f"no host {c.host!r} (hosts: {', '.join(out)})")
+    if clock_host is None:
+        clock_host = next(iter(out))
+    if clock_host not in out:
+        raise ctx.err(("clock_host",), f"no host {clock_host!r} (hosts: {', '.join(out)})")
+    by_proc: dict[str, set] = {}
+    for c in specs.values():
+        by_proc.setdefault(c.process, set()).add(c.host or clock_host)
+    for proc, hs in by_proc.items():
+        if len(hs) > 1:
+            c = next(c for c in specs.values() if c.process == proc)
+            raise ctx.err(("components", c.name, "process"),
+                          f"process {proc!r} spans hosts {', '.join(sorted(hs))}: a process runs on one host")
+    return out, clock_host
 
 
 def _cpus(raw: Any, specs: dict[str, ComponentSpec], ctx: _Ctx) -> dict[str, tuple[int, ...]]:

@@ -40,6 +40,7 @@ class _State:
         self.error_component: str | None = None
         self.lost: list[tuple[str, str]] = []
         self.fail_tick: int | None = None
+        self.alive: set[str] = set()
 
 
 def _describe_exit(code: int | None) -> str:
@@ -55,17 +56,39 @@ def _describe_exit(code: int | None) -> str:
 
 def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
               progress: bool | None = None, argv: list[str] | None = None, start_timeout: float = 60.0,
-              python: str | None = None, on_start: Any = None, start_paused: bool = False) -> RunResult:
-    """Run the graph with one OS process per placement group (``process:``)."""
-    run_id = run_id or new_run_id()
+              python: str | None = None, on_start: Any = None, start_paused: bool = False,
+              host: str | None = None, listen: list[str] | None = None, connect: list[str] | None = None,
+              tick_timeout: float | None = None) -> RunResult:
+    """Run the graph with one OS process per placement group (``process:``).
+
+    ``host``: run only the groups placed on that host of the graph's ``hosts:``; the clock host
+    keeps the clock and coordinates, the others follow it (see :mod:`dataflow.hosts`).
+    ``listen``/``connect``: extra zenoh endpoints of this run's session (a router, other hosts).
+    ``tick_timeout``: stop the run when no tick completes for that long [s] (a hung worker).
+    """
     clk = graph.clock
-    if record_path is None:
+    if record_path is None and host is None:   # hosts of one run must see the same graph
         graph = graph.without_recorder()
     groups = graph.processes()
     procs = list(groups)
+    hs = None
+    if host is not None:
+        if host not in graph.hosts:
+            raise ValueError(f"--host {host}: the graph has no such host (hosts: {', '.join(graph.hosts) or 'none'})")
+        hs = graph.hosts[host]
+        if host != graph.clock_host:
+            from .hosts import follow
+            return follow(graph, host, record_path=record_path, run_id=run_id, argv=argv,
+                          start_timeout=start_timeout, python=python, listen=listen, connect=connect)
+    run_id = run_id or new_run_id()
+    local = [p for p in procs if host is None or graph.host_of(p) == host]
     st = _State(procs)
-    host = "127.0.0.1"
-    session, sup_ep = open_listening(host)
+    loop = "127.0.0.1"
+    session, sup_ep = open_listening(loop, list(connect or []) + list(hs.connect if hs else ()),
+                                     extra_listen=list(listen or []) + list(hs.listen if hs else ()),
+                                     # dialling out (a router, other hosts): route for the local workers
+                                     mode="router" if (hs or connect or listen) else "peer",
+                                     config_file=hs.zenoh_config if hs else None)
     clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
     workers: dict[str, subprocess.Popen] = {}
     logs: dict[str, Any] = {}
@@ -74,6 +97,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     t0 = monotonic_ns()
     liv = session.liveliness()
     sup_token = liv.declare_token(f"dataflow/{run_id}/_sup")
+    run_token = liv.declare_token(f"dataflow/_runs/{graph.name}/{run_id}") if hs else None
     stop_pub = publisher(session, ctl_key(run_id, "stop"))
     horizon_pub = publisher(session, ctl_key(run_id, "horizon"))
     event_pub = publisher(session, ctl_key(run_id, "event"))
@@ -102,6 +126,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
         with st.cv:
             if zs.kind == zenoh.SampleKind.DELETE:
                 st.lost.append((parts[-2], parts[-1]))
+            else:
+                st.alive.add(parts[-1])
             st.cv.notify_all()
 
     def on_ready(zs) -> None:
@@ -114,7 +140,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
 
     subs = [session.declare_subscriber(ctl_key(run_id, "progress/*"), on_progress),
             session.declare_subscriber(ctl_key(run_id, "error"), on_error),
-            liv.declare_subscriber(live_key(run_id, "*", "*"), on_live),
+            liv.declare_subscriber(live_key(run_id, "*", "*"), on_live, history=True),
             liv.declare_subscriber(ready_key(run_id, "*"), on_ready, history=True)]
     info = recorder_info(graph, run_id, clk.mode, argv)
     info.pop("topics")
@@ -134,48 +160,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     result = None
     with _Signals() as sig:
         try:
-            specs = {}
-            for proc in procs:   # every interpreter starts (imports) at once ...
-                specs[proc] = {"run_id": run_id, "process": proc, "components": groups[proc],
-                               "graph_text": graph.text, "graph_file": graph.file,
-                               "base_dir": str(graph.base_dir),
-                               "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
-                               "recorder_info": info if RECORDER in groups[proc] else None,
-                               "start_timeout": start_timeout, "cpus": list(graph.cpus.get(proc, ())),
-                               "host": host}
-                logs[proc] = tempfile.TemporaryFile(mode="w+b")
-                cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
-                       "--process", proc, "--components", ",".join(groups[proc])]
-                env = dict(os.environ)
-                prepare_runtime_env(env)
-                env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
-                workers[proc] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                                 stderr=logs[proc], env=env, start_new_session=True)
-            # ... and they open their sessions in turn: each picks its own free port, says which,
-            # and the next connects to the supervisor and to every worker before it (one link a
-            # pair, and no two runs can ever fight over a port chosen for them)
-            endpoints: list[str] = []
-            deadline = monotonic_ns() + int(start_timeout * 1e9)
-            for proc in procs:
-                w = workers[proc]
-                spec = dict(specs[proc], connect=[sup_ep] + endpoints)
-                try:
-                    w.stdin.write(json.dumps(spec).encode())
-                    w.stdin.close()
-                except BrokenPipeError:
-                    pass
-                ep = _read_endpoint(w, deadline)
-                if ep is None:
-                    try:
-                        code = w.wait(2.0)
-                    except subprocess.TimeoutExpired:
-                        code = None
-                    comps = ", ".join(groups[proc])
-                    raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
-                                 + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
-                                    else f"did not open its zenoh session within {start_timeout:g} s"),
-                                 groups[proc][0])
-                endpoints.append(ep)
+            spawn_workers(graph, local, run_id=run_id, sup_ep=sup_ep, record_path=record_path, info=info,
+                          start_timeout=start_timeout, python=python, workers=workers, logs=logs)
             # ---- wait until every process is ready ------------------------------------------
             deadline = monotonic_ns() + int(start_timeout * 1e9)
             with st.cv:
@@ -185,9 +171,16 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         break
                     if monotonic_ns() > deadline:
                         missing = sorted(set(procs) - st.ready)
-                        comps = [c for p in missing for c in groups[p]]
+                        comps = [c for p in missing for c in groups[p] if c not in st.alive]
+                        if comps:   # those never announced; else: announced, but their peers not seen
+                            missing = sorted({graph.components[c].process for c in comps})
+                        else:
+                            comps = [c for p in missing for c in groups[p]]
+                        where = ""
+                        if graph.hosts:
+                            where = " (on host(s) " + ", ".join(sorted({graph.host_of(p) or "?" for p in missing})) + ")"
                         raise _Abort(f"start timeout ({start_timeout:g} s): component(s) "
-                                     f"{', '.join(comps)} did not announce themselves")
+                                     f"{', '.join(comps)}{where} did not announce themselves")
                     st.cv.wait(0.05)
             # ---- run ------------------------------------------------------------------------
             if on_start is not None:
@@ -198,6 +191,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
             t0 = monotonic_ns()
             published = -1
             last_seen = -1
+            last_change = monotonic_ns()
             n = clk.n_ticks
             quarter = max(1, clk.window // 4)
             while True:
@@ -217,8 +211,9 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         except subprocess.TimeoutExpired:
                             code = None
                         why = _describe_exit(code) if code is not None else "lost its liveliness token"
-                        raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid if w else '?'}) "
-                                     f"{why}", groups[proc][0])
+                        where = f"host {graph.host_of(proc)!r}, " if graph.hosts else ""
+                        pid = f", pid {w.pid}" if w else ""
+                        raise _Abort(f"{_who(groups[proc])} ({where}process {proc!r}{pid}) {why}", groups[proc][0])
                     if dead:
                         proc, code = dead[0]
                         raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid "
@@ -227,6 +222,15 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                     low = min(st.progress.values())
                     if low >= n - 1:
                         break
+                    now_ns = monotonic_ns()
+                    if low != last_seen or clock.paused:
+                        last_change = now_ns
+                    elif tick_timeout and now_ns - last_change > tick_timeout * 1e9:
+                        behind = sorted(p for p, v in st.progress.items() if v == low)
+                        where = [f"{p!r}" + (f" on host {graph.host_of(p)!r}" if graph.hosts else "") for p in behind]
+                        raise _Abort(f"no tick completed for {tick_timeout:g} s: process(es) {', '.join(where)} "
+                                     f"({', '.join(c for p in behind for c in groups[p])}) stuck after tick {low}",
+                                     groups[behind[0]][0])
                     if low != last_seen:
                         last_seen = low
                         prog.update(low + 1, clock.overruns.count)
@@ -260,7 +264,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                                          "fail_tick": st.fail_tick}).encode())
             except Exception:
                 pass
-            _reap(workers, timeout=10.0)
+            _reap(workers, timeout=5.0)
             for w in workers.values():
                 if w.returncode not in (0, None) and result.status == "completed":
                     result.status = "failed"
@@ -272,6 +276,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                     pass
             ctl.close()
             sup_token.undeclare()
+            if run_token is not None:
+                run_token.undeclare()
             session.close()
             for f in logs.values():
                 f.close()
@@ -282,6 +288,56 @@ class _Abort(Exception):
     def __init__(self, message: str, component: str | None = None):
         super().__init__(message)
         self.component = component
+
+
+def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
+                  record_path: pathlib.Path | None, info: dict, start_timeout: float, python: str | None,
+                  workers: dict, logs: dict) -> None:
+    """Start the workers of the placement groups ``local``; each connects to ``sup_ep``."""
+    groups = graph.processes()
+    host = "127.0.0.1"
+    specs = {}
+    for proc in local:   # every interpreter starts (imports) at once ...
+        specs[proc] = {"run_id": run_id, "process": proc, "components": groups[proc],
+                       "graph_text": graph.text, "graph_file": graph.file,
+                       "base_dir": str(graph.base_dir),
+                       "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
+                       "recorder_info": info if RECORDER in groups[proc] else None,
+                       "start_timeout": start_timeout + 2.0, "cpus": list(graph.cpus.get(proc, ())),
+                       "host": host}
+        logs[proc] = tempfile.TemporaryFile(mode="w+b")
+        cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
+               "--process", proc, "--components", ",".join(groups[proc])]
+        env = dict(os.environ)
+        prepare_runtime_env(env)
+        env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
+        workers[proc] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=logs[proc], env=env, start_new_session=True)
+    # ... and they open their sessions in turn: each picks its own free port, says which,
+    # and the next connects to the supervisor and to every worker before it (one link a
+    # pair, and no two runs can ever fight over a port chosen for them)
+    endpoints: list[str] = []
+    deadline = monotonic_ns() + int(start_timeout * 1e9)
+    for proc in local:
+        w = workers[proc]
+        spec = dict(specs[proc], connect=[sup_ep] + endpoints)
+        try:
+            w.stdin.write(json.dumps(spec).encode())
+            w.stdin.close()
+        except BrokenPipeError:
+            pass
+        ep = _read_endpoint(w, deadline)
+        if ep is None:
+            try:
+                code = w.wait(2.0)
+            except subprocess.TimeoutExpired:
+                code = None
+            comps = ", ".join(groups[proc])
+            raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
+                         + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
+                            else f"did not open its zenoh session within {start_timeout:g} s"),
+                         groups[proc][0])
+        endpoints.append(ep)
 
 
 def _read_endpoint(w: subprocess.Popen, deadline_ns: int) -> str | None:

@@ -83,13 +83,16 @@ def prepare_runtime_env(env: dict | None = None) -> dict:
 
 
 def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
-                 multicast: bool = False, lowlatency: bool = True, extra: dict[str, Any] | None = None):
+                 multicast: bool = False, lowlatency: bool = True, extra: dict[str, Any] | None = None,
+                 config_file: str | os.PathLike | None = None):
     """A zenoh Config: explicit endpoints, multicast scouting off, no scouting delay, no shared
     memory (our payloads are small and a killed process would leave segments behind), and the
     low-latency unicast transport (it needs QoS off, and both ends must have it)."""
     prepare_runtime_env()
     import zenoh
-    conf = zenoh.Config()
+    # a user's file (TLS certificates, user/password authentication, ...) is the base; the
+    # run's own endpoints and settings go on top
+    conf = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "true" if multicast else "false")
     conf.insert_json5("scouting/delay", "0")
@@ -99,6 +102,8 @@ def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect
         conf.insert_json5("transport/shared_memory/enabled", "false")
     except Exception:  # pragma: no cover - builds without shm support
         pass
+    # a hung peer (SIGSTOP, a cut link) is noticed when its lease runs out: 3 s, not 10
+    conf.insert_json5("transport/link/tx/lease", "3000")
     if lowlatency:
         conf.insert_json5("transport/unicast/qos/enabled", "false")
         conf.insert_json5("transport/unicast/lowlatency", "true")
@@ -112,14 +117,15 @@ def open_session(**kw: Any):
     return zenoh.open(zenoh_config(**kw))
 
 
-def open_listening(host: str = "127.0.0.1", connect: list[str] | None = None, attempts: int = 5, **kw: Any):
+def open_listening(host: str = "127.0.0.1", connect: list[str] | None = None, attempts: int = 5,
+                   extra_listen: list[str] | None = None, **kw: Any):
     """A session listening on a port free right now, and its endpoint.  Retried: another program
     may take the port between the check and zenoh's bind."""
     last = None
     for _ in range(attempts):
         ep = f"tcp/{host}:{free_port(host)}"
         try:
-            return open_session(listen=[ep], connect=connect, **kw), ep
+            return open_session(listen=[ep] + list(extra_listen or []), connect=connect, **kw), ep
         except Exception as exc:   # zenoh.ZError: the port was taken meanwhile
             last = exc
     raise RuntimeError(f"cannot listen on {host}: {last}")

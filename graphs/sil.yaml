@@ -2,6 +2,8 @@
 # deviation) of the 10-DoF plant along the reference rebuilt from a recorded drive.
 #   dataflow run graphs/sil.yaml [--set vehicle.mu=0.7]    ->  logs/sil-mfc-<time>.mcap
 #   dataflow report logs/sil-mfc-*.mcap
+#   the hard drive (0.84 g): --set reference.source=../data/reference_drive_hard.mcap --set vehicle.vx0=30.0
+#       --set clock.duration=48s;   results, gains and windows: docs/results.md
 name: sil-mfc
 clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
 record: {topics: ["*"], process: logger}
@@ -23,7 +25,7 @@ components:
     process: sim
   estimator:
     type: components.estimator:AlgebraicEstimator
-    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
+    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}   # noise-free optimum; with a real INS tau_lat 0.25, tau_long 0.05
     inputs:
       measured: observer/state
       desired: reference/target

@@ -2,6 +2,8 @@
 # anti-windup) of the 10-DoF plant along the reference rebuilt from a recorded drive.
 #   dataflow run graphs/sil_pid.yaml [--set vehicle.mu=0.7]    ->  logs/sil-pid-<time>.mcap
 #   dataflow report logs/sil-pid-*.mcap
+#   the hard drive (0.84 g): --set reference.source=../data/reference_drive_hard.mcap --set vehicle.vx0=30.0
+#       --set clock.duration=48s;   results, gains and windows: docs/results.md
 name: sil-pid
 clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
 record: {topics: ["*"], process: logger}

@@ -1,0 +1,188 @@
+"""Distributed runs: several hosts simulated on one machine, each its own `dataflow run --host`
+process with its own zenoh session on loopback endpoints, peer to peer and through a router."""
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from dataflow.graph import load_graph, parse_graph
+from dataflow.log import log_info, raw_messages, read_metadata
+from dataflow.runtime import run_single
+from dataflow.transport import free_port
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+
+GRAPH = """\
+name: twohost
+clock: {{period: 5ms, duration: {duration}}}
+record: {{topics: ["*"], chunk_size: 4096}}
+hosts:
+  sim: {sim}
+  ctl: {ctl}
+clock_host: sim
+components:
+  setpoint: {{type: components.demo:Setpoint}}
+  plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}}}
+  controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}, host: ctl}}
+"""
+
+
+def msgs(p):
+    return [(t, m.log_time, m.publish_time, m.data) for t, _, m in raw_messages(p)]
+
+
+def write_graph(tmp_path, sim, ctl, duration="4s"):
+    g = tmp_path / "g.yaml"
+    g.write_text(GRAPH.format(sim=sim, ctl=ctl, duration=duration))
+    return g
+
+
+def start(*args, cwd):
+    return subprocess.Popen([sys.executable, "-m", "dataflow", *args], cwd=cwd, env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def finish(*procs, timeout=60):
+    out = []
+    for p in procs:
+        try:
+            o, e = p.communicate(timeout=timeout)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        out.append((p.returncode, o, e))
+    return out
+
+
+def single_log(g, tmp_path):
+    p = tmp_path / "single.mcap"
+    assert run_single(load_graph(g), record_path=p, progress=False).status == "completed"
+    return p
+
+
+def test_two_hosts_peer_to_peer_give_the_single_process_log(tmp_path):
+    port = free_port()
+    g = write_graph(tmp_path, f"{{listen: [tcp/127.0.0.1:{port}]}}", f"{{connect: [tcp/127.0.0.1:{port}]}}")
+    b = start("run", str(g), "--host", "ctl", cwd=tmp_path)
+    a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
+    (ca, oa, ea), (cb, ob, eb) = finish(a, b)
+    assert (ca, cb) == (0, 0), (ea, eb)
+    assert "completed" in oa and "host ctl: run" in ob
+    assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+
+
+def test_two_hosts_meet_through_dataflow_router(tmp_path):
+    port = free_port()
+    router = start("router", "--listen", f"tcp/127.0.0.1:{port}", cwd=tmp_path)
+    try:
+        assert router.stdout.readline().startswith("router listening on")
+        ep = f"{{connect: [tcp/127.0.0.1:{port}]}}"
+        g = write_graph(tmp_path, ep, ep)
+        b = start("run", str(g), "--host", "ctl", cwd=tmp_path)
+        a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
+        (ca, _, ea), (cb, _, eb) = finish(a, b)
+        assert (ca, cb) == (0, 0), (ea, eb)
+        assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+    finally:
+        router.send_signal(signal.SIGTERM)
+        assert router.wait(10) == 0
+
+
+def _children(pid):
+    out = []
+    for d in pathlib.Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                if ppid == pid:
+                    out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+def _wait_for(cond, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:       # bounded poll of a condition
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.02)
+    raise AssertionError("condition not met in time")
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
+def test_a_dead_or_hung_worker_on_one_host_stops_every_host(tmp_path, how):
+    port = free_port()
+    g = write_graph(tmp_path, f"{{listen: [tcp/127.0.0.1:{port}]}}", f"{{connect: [tcp/127.0.0.1:{port}]}}",
+                    duration="3600s")
+    log = tmp_path / "a.mcap"
+    b = start("run", str(g), "--host", "ctl", cwd=tmp_path)
+    a = start("run", str(g), "--host", "sim", "--record", str(log), "--tick-timeout", "3", cwd=tmp_path)
+    victim = None
+    try:
+        _wait_for(lambda: log.exists() and log.stat().st_size > 30_000)
+        victim = _wait_for(lambda: [p for p, c in _children(b.pid) if "--process controller" in c])[0]
+        t0 = time.monotonic()
+        os.kill(victim, getattr(signal, how))
+        (ca, oa, ea), (cb, ob, eb) = finish(a, b, timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        if victim is not None and how == "SIGSTOP":
+            try:
+                os.kill(victim, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert ca != 0 and cb != 0, (ea, eb)
+    assert "controller" in ea and len(ea.strip().splitlines()) == 1, ea
+    assert took < 15
+    info = log_info(log)                 # readable, every tick before the failure
+    assert info.topics["plant/y"].count > 100
+    assert read_metadata(log)["dataflow.summary"]["status"] == "failed"
+
+
+def test_two_concurrent_runs_of_one_graph_on_one_router_stay_apart(tmp_path):
+    port = free_port()
+    router = start("router", "--listen", f"tcp/127.0.0.1:{port}", cwd=tmp_path)
+    try:
+        assert router.stdout.readline().startswith("router listening on")
+        g = ROOT / "graphs" / "demo.yaml"
+        runs = [start("run", str(g), "--connect", f"tcp/127.0.0.1:{port}", "--record", str(tmp_path / f"{i}.mcap"),
+                      cwd=tmp_path) for i in range(2)]
+        res = finish(*runs)
+        assert [r[0] for r in res] == [0, 0], [r[2] for r in res]
+        ref = single_log(g, tmp_path)
+        assert msgs(tmp_path / "0.mcap") == msgs(ref) == msgs(tmp_path / "1.mcap")
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(10)
+
+
+def test_an_unreachable_peer_host_gives_a_clear_error_within_the_start_timeout(tmp_path):
+    dead = free_port()
+    g = write_graph(tmp_path, "{}", f"{{connect: [tcp/127.0.0.1:{dead}]}}")
+    t0 = time.monotonic()
+    (code, out, err), = finish(start("run", str(g), "--host", "sim", "--start-timeout", "3",
+                                     "--record", str(tmp_path / "x.mcap"), cwd=tmp_path))
+    assert code == 1 and time.monotonic() - t0 < 20
+    assert "start timeout (3 s): component(s) controller (on host(s) ctl) did not announce themselves" in err
+    (code, out, err), = finish(start("run", str(g), "--host", "ctl", "--start-timeout", "2", cwd=tmp_path))
+    assert code == 1 and "no run of graph 'twohost' from clock host 'sim' within 2 s" in err
+
+
+def test_host_errors_in_the_graph():
+    base = GRAPH.format(sim="{listen: [tcp/127.0.0.1:1]}", ctl="{}", duration="1s")
+    from dataflow.graph import GraphError
+    with pytest.raises(GraphError, match="components.controller.host: no host 'ctrl' .hosts: sim, ctl."):
+        parse_graph(base.replace("host: ctl", "host: ctrl"), file="g.yaml")
+    with pytest.raises(GraphError, match=r"hosts.sim.listen: expected a list of zenoh endpoints"):
+        parse_graph(base.replace("{listen: [tcp/127.0.0.1:1]}", "{listen: 7447}"), file="g.yaml")
+    with pytest.raises(GraphError, match="clock_host: no host 'moon'"):
+        parse_graph(base.replace("clock_host: sim", "clock_host: moon"), file="g.yaml")
