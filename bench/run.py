@@ -137,6 +137,89 @@ def replay_and_compare(seconds: float) -> tuple[float, float]:
         return r.realtime_factor, n / (time.perf_counter() - t0)
 
 
+HOSTS_LOOP = """\
+name: loop-hosts
+clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
+record: false
+hosts:
+  sim: {{connect: [tcp/127.0.0.1:{port}]}}
+  ctl: {{connect: [tcp/127.0.0.1:{port}]}}
+clock_host: sim
+components:
+  setpoint: {{type: components.demo:Setpoint, process: plant}}
+  plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}, process: plant}}
+  controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}, host: ctl}}
+"""
+
+
+def _router(port: int):
+    import subprocess
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.Popen([sys.executable, "-m", "dataflow", "router", "--listen", f"tcp/127.0.0.1:{port}"],
+                         stdout=subprocess.PIPE, text=True, env=env)
+    r.stdout.readline()
+    return r
+
+
+def _follower(graph_path: pathlib.Path, host: str):
+    import subprocess
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "dataflow", "run", str(graph_path), "--host", host],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+
+
+def hosts_loop_hz(ticks: int) -> float:
+    """The plant <-> controller loop with the two sides on two hosts meeting through a router."""
+    from dataflow.transport import free_port
+    port = free_port()
+    router = _router(port)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            gp = pathlib.Path(d) / "g.yaml"
+            gp.write_text(HOSTS_LOOP.format(ticks=ticks, port=port))
+            f = _follower(gp, "ctl")
+            r = run_multi(parse_graph(gp.read_text(), file=str(gp), base_dir=ROOT), host="sim", progress=False)
+            f.wait(30)
+            assert r.status == "completed", r.error
+            return r.ticks / r.wall_s
+    finally:
+        router.terminate()
+        router.wait(10)
+
+
+def sil_three_hosts(seconds: float) -> tuple[float, float]:
+    """graphs/sil.yaml with its three placement groups on three hosts meeting through a router:
+    (real-time factor, wall time per tick [us], i.e. the end-to-end latency of one lockstep tick)."""
+    import yaml
+    from dataflow.transport import free_port
+    port = free_port()
+    router = _router(port)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            data = yaml.safe_load((ROOT / "graphs" / "sil.yaml").read_text())
+            data["hosts"] = {h: {"connect": [f"tcp/127.0.0.1:{port}"]} for h in ("simhost", "ctlhost", "loghost")}
+            data["clock_host"] = "simhost"
+            for name, c in data["components"].items():
+                c["host"] = {"sim": "simhost", "control": "ctlhost"}.get(c.get("process", name), "simhost")
+            data["record"]["host"] = "loghost"
+            data["clock"]["duration"] = f"{seconds}s"
+            gp = ROOT / "graphs" / f"_bench_three_hosts_{os.getpid()}.yaml"   # relative data paths
+            gp.write_text(yaml.safe_dump(data, sort_keys=False))
+            try:
+                fs = [_follower(gp, h) for h in ("ctlhost", "loghost")]
+                g = parse_graph(gp.read_text(), file=str(gp), base_dir=gp.parent)
+                r = run_multi(g, host="simhost", progress=False)
+                for f in fs:
+                    f.wait(30)
+            finally:
+                gp.unlink()
+            assert r.status == "completed", r.error
+            return r.realtime_factor, r.wall_s / r.ticks * 1e6
+    finally:
+        router.terminate()
+        router.wait(10)
+
+
 def step_costs(ticks: int = 4000) -> dict[str, float]:
     """Median cost of one step [us] of each SIL component, from a recorded run's samples."""
     from dataflow.graph import load_graph
@@ -174,7 +257,7 @@ def main(argv=None) -> int:
     ticks_single = 20000 if args.quick else 100000
     from zenoh_raw import RECOMMENDED, run_raw_roundtrip
     raw, raw_t, rt, lm, lmp, ls, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], [], []
-    sil_s, sil_m, rep, cmp_ = [], [], [], []
+    sil_s, sil_m, rep, cmp_, hosts, sil3, sil3_lat = [], [], [], [], [], [], []
     sil_seconds = 10.0 if args.quick else 53.0
     for _ in range(reps):     # interleaved, so drift on this shared machine hits all alike
         raw.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200)["raw_zenoh_roundtrip_us"])
@@ -188,6 +271,10 @@ def main(argv=None) -> int:
         rec_writer.append(recorder_writer_rate(200_000 if not args.quick else 50_000))
         sil_s.append(sil_factor(False, sil_seconds))
         sil_m.append(sil_factor(True, sil_seconds))
+        hosts.append(hosts_loop_hz(ticks_multi))
+        f3, l3 = sil_three_hosts(10.0 if args.quick else 30.0)
+        sil3.append(f3)
+        sil3_lat.append(l3)
         f, c = replay_and_compare(10.0 if args.quick else 60.0)
         rep.append(f)
         cmp_.append(c)
@@ -206,6 +293,9 @@ def main(argv=None) -> int:
         "recorder_writer_msgs_per_s": round(med(rec_writer)),
         "sil_realtime_factor_single": round(med(sil_s), 1),
         "sil_realtime_factor_multi": round(med(sil_m), 1),
+        "loop_hz_two_hosts_router": round(med(hosts)),
+        "sil_three_hosts_realtime_factor": round(med(sil3), 1),
+        "sil_three_hosts_tick_latency_us": round(med(sil3_lat), 1),
         "replay_realtime_factor": round(med(rep), 1),
         "compare_msgs_per_s": round(med(cmp_)),
         "step_us": {k: round(v, 2) for k, v in costs.items()},
@@ -225,6 +315,8 @@ def main(argv=None) -> int:
         ("recorder_writer_msgs_per_s", "the recorder's write path alone", rec_writer, "msg/s"),
         ("sil_realtime_factor_single", f"graphs/sil.yaml, {sil_seconds:g} s, --single-process", sil_s, "x"),
         ("sil_realtime_factor_multi", f"graphs/sil.yaml, {sil_seconds:g} s, 3 workers", sil_m, "x"),
+        ("loop_hz_two_hosts_router", "the loop, two hosts meeting through dataflow router", hosts, "Hz"),
+        ("sil_three_hosts_tick_latency_us", "sil.yaml on 3 hosts via a router: wall time per tick", sil3_lat, "us"),
         ("replay_realtime_factor", "open-loop replay of a SIL log through the MFC, 1 process", rep, "x"),
         ("compare_msgs_per_s", "dataflow compare of two SIL logs", cmp_, "msg/s"),
     ]

@@ -197,6 +197,46 @@ def test_flatness_controller_reproduces_the_steady_turn_inputs():
     assert out["command"].torque > torque + 0.9 * 1600 * 0.3 * 4.0 * 0.5
 
 
+def test_commands_are_rate_limited_like_the_actuators():
+    # defaults: the plant's 50 kN.m/s and 1 rad/s; the first command is free
+    h = Harness(PIDController)
+    d = Reference(v=20.0)
+    out = h.step(measured=VehicleState(vx=19.9), desired=d)
+    t0, s0 = out["command"].torque, out["command"].steer
+    out = h.step(measured=VehicleState(vx=15.0, y=-2.0), desired=d)  # asks for a big jump
+    assert out["command"].torque - t0 == pytest.approx(50.0 * 1000.0 * TS)
+    assert out["command"].steer - s0 == pytest.approx(1.0 * TS)
+    assert out["tracking"].saturated
+    # 0 switches the controller-side limit off
+    h = Harness(PIDController, params={"limits": {"torque_rate_max": 0.0, "steer_rate_max": 0.0}})
+    h.step(measured=VehicleState(vx=19.9), desired=d)
+    out = h.step(measured=VehicleState(vx=19.5), desired=d)
+    assert out["command"].torque > t0 + 2000.0
+    with pytest.raises(ParamError):
+        Harness(PIDController, params={"limits": {"torque_rate_max": -1.0}})
+
+
+def test_flatness_position_loop_steers_back_to_the_path():
+    """The outer loop: to the left of the path, less yaw rate is asked (z2 up), so the command
+    steers right of the no-loop one; the z2 / r factor is the nominal bicycle's steady turn."""
+    p = BicycleParams(cf=1.2e5, cr=1.2e5)
+    vy, r, _ = _steady_turn(p=p)
+    v = 20.0
+    g = p.m * p.lf * (p.lr - p.m * p.lf * v * v / (p.wheelbase * p.cr)) - p.iz
+    assert p.m * p.lf * vy - p.iz * r == pytest.approx(g * r, rel=1e-9)  # z2 = g(V) r in a steady turn
+    no_lim = {"torque_rate_max": 0.0, "steer_rate_max": 0.0}
+    m = VehicleState(x=0.0, y=0.5, vx=v, vy=vy, yaw_rate=r)  # 0.5 m left of the path
+    d = Reference(v=v, vy=vy, r=r, psi=math.atan2(vy, v), dpsi=r)
+    on = Harness(FlatnessController, params={"limits": no_lim}).step(measured=m, desired=d)
+    off = Harness(FlatnessController, params={"limits": no_lim, "position": {"kp": 0.0, "kd": 0.0}}
+                  ).step(measured=m, desired=d)
+    assert on["tracking"].e_y == pytest.approx(0.5 * math.cos(d.psi))
+    assert on["command"].steer < off["command"].steer - 1e-3
+    # its z2 error is measured against the corrected reference: dr = -(kp e_y + kd de_y) / V
+    dz2 = -g * (1.9 * on["tracking"].e_y + 0.5 * on["tracking"].de_y) / v
+    assert on["tracking"].e_z2 - off["tracking"].e_z2 == pytest.approx(-dz2, rel=1e-6)
+
+
 def test_flatness_controller_params():
     h = Harness(FlatnessController, params={"poles": {"longitudinal": 1.0, "lateral": 3.0},
                                             "vehicle": {"iz": 2500.0}})
