@@ -25,6 +25,7 @@ __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "Rec
            "parse_graph", "parse_set", "RECORDER"]
 
 RECORDER = "recorder"
+_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host",
              "cpus"}
@@ -41,6 +42,9 @@ class GraphError(ValueError):
         where = f"{file}:{line}" if line else file
         super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
         self.file, self.line, self.key, self.message = file, line, key, message
+
+    def __reduce__(self):   # crosses process boundaries (a pool of runs)
+        return (GraphError, (self.file, self.line, self.key, self.message))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -222,6 +226,11 @@ def parse_set(items: list[str] | None) -> list[tuple[list[str], Any, str]]:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError:
             raise GraphError("--set", None, item, f"value {raw!r} is not valid YAML") from None
+        if isinstance(value, str):   # YAML 1.1 reads 1e5 as a string; on a command line it is a number
+            try:
+                value = float(value) if _FLOAT.match(value) else value
+            except ValueError:
+                pass
         out.append((parts, value, item))
     return out
 

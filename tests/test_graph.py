@@ -157,3 +157,11 @@ def test_every_shipped_graph_validates():
     assert graphs
     for p in graphs:
         load_graph(p)
+
+
+def test_set_reads_exponent_numbers_and_graph_errors_pickle():
+    import pickle
+    g = parse_graph(GOOD, file="g.yaml", sets=["gain.k=1e5"])
+    assert g.components["gain"].params.k == 100000.0
+    e = pickle.loads(pickle.dumps(GraphError("g.yaml", 3, "name", "bad")))
+    assert str(e) == "g.yaml:3: name: bad"
