@@ -353,11 +353,25 @@ class Worker:
                     lt.undeclare()
                 for tok in tokens:
                     tok.undeclare()
-                if self.session is not None:
-                    self.session.close()
+                if self.session is not None:   # zenoh's close can wait on a stuck link: bounded
+                    closer = threading.Thread(target=self.session.close, daemon=True)
+                    closer.start()
+                    closer.join(3.0)
             except Exception:
                 pass
         return self.exit_code
+
+
+def _watch_parent(w: Worker, ppid: int) -> None:
+    """A worker whose supervisor died (its parent changed) ends the run on its side, and leaves
+    for good if it is still here 10 s later: no orphan outlives its run."""
+    import time
+    while os.getppid() == ppid:
+        time.sleep(0.5)
+    w.exit_code = EXIT_ORPHANED
+    w.finished.set()
+    time.sleep(10.0)
+    os._exit(EXIT_ORPHANED)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -376,6 +390,7 @@ def main(argv: list[str] | None = None) -> int:
     spec.setdefault("components", args.components.split(","))
     w = Worker(spec)
     signal.signal(signal.SIGTERM, lambda *_: w.fail(None, f"process {w.process!r} received SIGTERM"))
+    threading.Thread(target=_watch_parent, args=(w, os.getppid()), daemon=True).start()
     code = w.run()
     sys.stdout.flush()
     sys.stderr.flush()
