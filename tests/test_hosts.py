@@ -186,3 +186,37 @@ def test_host_errors_in_the_graph():
         parse_graph(base.replace("{listen: [tcp/127.0.0.1:1]}", "{listen: 7447}"), file="g.yaml")
     with pytest.raises(GraphError, match="clock_host: no host 'moon'"):
         parse_graph(base.replace("clock_host: sim", "clock_host: moon"), file="g.yaml")
+
+
+def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path):
+    import threading
+    from dataflow.supervisor import run_multi
+    from dataflow.transport import open_session
+    port = free_port()
+    router = start("router", "--listen", f"tcp/127.0.0.1:{port}", cwd=tmp_path)
+    try:
+        assert router.stdout.readline().startswith("router listening on")
+        g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=3600s"])
+        res = {}
+        th = threading.Thread(target=lambda: res.setdefault("r", run_multi(
+            g, record_path=tmp_path / "d.mcap", run_id="garbled", progress=False,
+            connect=[f"tcp/127.0.0.1:{port}"])))
+        th.start()
+        s = open_session(mode="client", connect=[f"tcp/127.0.0.1:{port}"])
+        try:
+            pub = s.declare_publisher("dataflow/garbled/setpoint/r")
+            for _ in range(600):                 # bounded: until the run has stopped (about 60 s at most)
+                pub.put(b"\x00garbage")
+                th.join(0.1)
+                if not th.is_alive():
+                    break
+        finally:
+            s.close()
+        th.join(30)
+        r = res["r"]
+        assert r.status == "failed"
+        assert "cannot decode a sample on topic 'setpoint/r'" in r.error
+        assert log_info(tmp_path / "d.mcap").messages > 0
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(10)
