@@ -94,6 +94,8 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
 def _report_run(g, res) -> int:
     where = f"log {res.log}" if res.log else "no log"
     over = f", {res.overruns} overrun(s), worst {res.worst_overrun_ms:.2f} ms" if g.clock.mode == "realtime" else ""
+    if res.overruns_by_component:
+        over += " (last to finish: " + ", ".join(f"{k} {n}" for k, n in res.overruns_by_component.items()) + ")"
     if res.status == "completed":
         print(f"run {res.run_id} completed: {res.ticks} ticks, {res.sim_time_s:.3f} s simulated in "
               f"{res.wall_s:.2f} s (x{res.realtime_factor:.1f} real time, {res.processes} process(es)"

@@ -41,6 +41,8 @@ class _State:
         self.lost: list[tuple[str, str]] = []
         self.fail_tick: int | None = None
         self.alive: set[str] = set()
+        self.reported_at: dict[str, int] = {}     # when each process last reported progress
+        self.late_by: dict[str, int] = {}         # overruns, blamed on the last process to finish
 
 
 def _describe_exit(code: int | None) -> str:
@@ -109,6 +111,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
         with st.cv:
             if p > st.progress.get(proc, -1):
                 st.progress[proc] = p
+                st.reported_at[proc] = monotonic_ns()
             st.cv.notify_all()
 
     def on_error(zs) -> None:
@@ -235,6 +238,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         last_seen = low
                         prog.update(low + 1, clock.overruns.count)
                         for k, late in clock.completed(low):
+                            laggard = max(st.reported_at, key=st.reported_at.get) if st.reported_at else "?"
+                            st.late_by[laggard] = st.late_by.get(laggard, 0) + 1
                             event_pub.put(json.dumps({"kind": "overrun", "data": {
                                 "tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
                                 "seq": clock.overruns.count - 1}}).encode())
@@ -258,6 +263,9 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
             ticks = min(st.progress.values()) + 1 if st.progress else 0
             result = RunResult(run_id, status, ticks, ticks * clk.period_ns / 1e9, wall, record_path,
                                overruns=clock.overruns.count, worst_overrun_ms=clock.overruns.worst_ns / 1e6,
+                               overruns_by_component={
+                                   ",".join(groups.get(p, [p])) + (f"@{graph.host_of(p)}" if graph.hosts else ""): n
+                                   for p, n in sorted(st.late_by.items())},
                                error=error, processes=len(procs))
             try:
                 stop_pub.put(json.dumps({"status": status, "summary": result.summary(),

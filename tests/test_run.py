@@ -217,3 +217,14 @@ def test_a_truncated_log_is_reported_with_a_pointer_to_recover(tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     with pytest.raises(LogError, match="truncated.*dataflow recover"):
         log_info(cut)
+
+
+def test_realtime_multi_process_overruns_are_counted_and_blamed_per_process(tmp_path):
+    g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=0.5s", "clock.mode=realtime",
+                                                    "clock.speed=10000"])
+    p = tmp_path / "rtm.mcap"
+    r = run_multi(g, record_path=p, progress=False)
+    assert r.status == "completed" and r.overruns > 10
+    assert sum(r.overruns_by_component.values()) == r.overruns
+    assert set(r.overruns_by_component) <= {"plant", "controller", "setpoint", "recorder"}
+    assert log_info(p).topics["clock/overrun"].count == r.overruns
