@@ -68,10 +68,16 @@ def iter_samples(path: str | pathlib.Path, topics: list[str] | None = None, star
 
 def read_topic(path: str | pathlib.Path, topic: str) -> list[Sample]:
     """Every sample of ``topic``, decoded, in time order (LogError if the topic is absent)."""
-    info = log_info(path)
-    if topic not in info.topics:
-        raise LogError(f"{path}: no topic {topic!r} (topics: {', '.join(sorted(info.topics)) or 'none'})")
-    return [s for _, s in iter_samples(path, [topic])]
+    s = _summary(_check(path))
+    chans = [ch for ch in s.channels.values() if ch.topic == topic]
+    if not chans:
+        topics = sorted(ch.topic for ch in s.channels.values())
+        raise LogError(f"{path}: no topic {topic!r} (topics: {', '.join(topics) or 'none'})")
+    sch = s.schemas[chans[0].schema_id]
+    cls = message_type_from_schema(sch.name, sch.data.decode())
+    rows = fast_messages(path, [topic])[topic]
+    rows.sort(key=lambda r: (r[0], r[2]))      # log time, then sequence
+    return [Sample(lt, seq, cls.from_bytes(data)) for lt, pt, seq, data in rows]
 
 
 def read_metadata(path: str | pathlib.Path) -> dict[str, dict[str, str]]:

@@ -213,12 +213,24 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                             code = w.wait(0.5) if w else None
                         except subprocess.TimeoutExpired:
                             code = None
+                        if code != 0:   # and the worker's own report, if it sent one
+                            grace = monotonic_ns() + 300_000_000
+                            while st.error is None and monotonic_ns() < grace:
+                                st.cv.wait(0.05)
+                        if st.error is not None:
+                            raise _Abort(st.error)
                         why = _describe_exit(code) if code is not None else "lost its liveliness token"
                         where = f"host {graph.host_of(proc)!r}, " if graph.hosts else ""
                         pid = f", pid {w.pid}" if w else ""
                         raise _Abort(f"{_who(groups[proc])} ({where}process {proc!r}{pid}) {why}", groups[proc][0])
                     if dead:
                         proc, code = dead[0]
+                        if code != 0 and st.error is None:   # its own report may still be on the way
+                            grace = monotonic_ns() + 500_000_000
+                            while st.error is None and monotonic_ns() < grace:
+                                st.cv.wait(0.05)
+                            if st.error is not None:
+                                raise _Abort(st.error)
                         raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid "
                                      f"{workers[proc].pid}) {_describe_exit(code)}{_tail(logs[proc])}",
                                      groups[proc][0])

@@ -216,7 +216,8 @@ def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path
         r = res["r"]
         assert r.status == "failed"
         assert "cannot decode a sample on topic 'setpoint/r'" in r.error
-        assert log_info(tmp_path / "d.mcap").messages > 0
+        # the garbage may come before tick 0: the log is finished and readable either way
+        assert log_info(tmp_path / "d.mcap").metadata["dataflow.summary"]["status"] == "failed"
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)
