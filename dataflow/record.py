@@ -50,6 +50,7 @@ class Recorder(Component):
         self.written = 0
         self._channels: dict[str, int] = {}
         self._summary_written = False
+        self._pending: dict[str, Any] | None = None
 
     def run_info(self, info: dict[str, Any]) -> None:
         self.info = info
@@ -99,6 +100,8 @@ class Recorder(Component):
 
     def run_event(self, kind: str, data: dict[str, Any]) -> None:
         if self.writer is None:
+            if kind == "summary":   # the run ended before the file was open: say so when it is
+                self._pending = data
             return
         if kind == "overrun":
             cid = self._channels.get(OVERRUN_TOPIC)
@@ -121,7 +124,7 @@ class Recorder(Component):
     def teardown(self) -> None:
         if self.writer is not None:
             try:
-                self._write_summary({"status": "aborted"})
+                self._write_summary(self._pending or {"status": "aborted"})
                 self.writer.finish()
             finally:
                 self.writer = None

@@ -267,6 +267,9 @@ class Worker:
             self.drain = True
             self.fail_tick = tick if self.fail_tick is None else min(self.fail_tick, tick or self.fail_tick)
             self.exit_code = EXIT_FAILED
+            rec = next((n.comp for n in self.nodes if n.name == RECORDER), None)
+            if rec is not None:   # the log says why, even if the supervisor's word never comes
+                rec.run_event("summary", {"status": "failed", "error": message})
         if tb:
             sys.stderr.write(tb)
         sys.stderr.write(f"{message}\n")
@@ -329,7 +332,13 @@ class Worker:
                     got_all.set()
             lt = liv.declare_subscriber(live_key(self.run_id, "*", "*"), on_live, history=True)
             timeout = float(self.spec.get("start_timeout", 30.0))
-            if not got_all.wait(timeout):
+            from .clock import monotonic_ns
+            deadline = monotonic_ns() + int(timeout * 1e9)
+            while not (got_all.is_set() or self.finished.is_set()) and monotonic_ns() < deadline:
+                got_all.wait(0.05)          # a failure or a stop while starting ends the wait too
+            if self.finished.is_set():
+                pass
+            elif not got_all.is_set():
                 missing = sorted(n for p, n in everyone - seen)
                 self.fail(None, f"process {self.process!r} never saw component(s) {', '.join(missing)}")
             else:
