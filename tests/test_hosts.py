@@ -221,3 +221,39 @@ def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)
+
+
+def _certs(d):
+    import shutil
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+    run = lambda *a: subprocess.run(["openssl", *a], cwd=d, check=True, capture_output=True, timeout=60)
+    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2",
+        "-subj", "/CN=dataflow-test-ca")
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "srv.csr", "-subj", "/CN=localhost")
+    (d / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    run("x509", "-req", "-in", "srv.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out", "cert.pem",
+        "-days", "2", "-extfile", "ext.cnf")
+    (d / "srv.json5").write_text('{transport: {link: {tls: {listen_private_key: "%s", listen_certificate: "%s", '
+                                 'root_ca_certificate: "%s"}}}}' % (d / "key.pem", d / "cert.pem", d / "ca.pem"))
+    (d / "cli.json5").write_text('{transport: {link: {tls: {root_ca_certificate: "%s"}}}}' % (d / "ca.pem"))
+
+
+def test_two_hosts_over_tls_with_the_graphs_zenoh_config_files(tmp_path):
+    _certs(tmp_path)
+    port = free_port()
+    g = write_graph(tmp_path, f"{{listen: [tls/localhost:{port}], zenoh_config: srv.json5}}",
+                    f"{{connect: [tls/localhost:{port}], zenoh_config: cli.json5}}")
+    b = start("run", str(g), "--host", "ctl", cwd=tmp_path)
+    a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
+    (ca, _, ea), (cb, _, eb) = finish(a, b)
+    assert (ca, cb) == (0, 0), (ea, eb)
+    assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+    # a host without the CA cannot join: the clock host gives up naming what never came
+    g2 = write_graph(tmp_path, f"{{listen: [tls/localhost:{port}], zenoh_config: srv.json5}}",
+                     f"{{connect: [tls/localhost:{port}]}}")
+    b = start("run", str(g2), "--host", "ctl", "--start-timeout", "3", cwd=tmp_path)
+    a = start("run", str(g2), "--host", "sim", "--start-timeout", "3", "--no-record", cwd=tmp_path)
+    (ca, _, ea), (cb, _, eb) = finish(a, b)
+    assert ca == 1 and "controller (on host(s) ctl) did not announce themselves" in ea
+    assert cb == 1
