@@ -257,3 +257,45 @@ def test_two_hosts_over_tls_with_the_graphs_zenoh_config_files(tmp_path):
     (ca, _, ea), (cb, _, eb) = finish(a, b)
     assert ca == 1 and "controller (on host(s) ctl) did not announce themselves" in ea
     assert cb == 1
+
+
+def _netns_pair():
+    """Two network namespaces joined by a veth pair: test hosts at 10.213.<n>.1 and .2."""
+    import shutil
+    if shutil.which("ip") is None or os.geteuid() != 0:
+        pytest.skip("needs root and iproute2 for network namespaces")
+    tag = f"{os.getpid() % 10000}"
+    a, b = f"dfa{tag}", f"dfb{tag}"
+    net = f"10.213.{os.getpid() % 200 + 10}"
+    cmds = [["netns", "add", a], ["netns", "add", b],
+            ["link", "add", f"va{tag}", "type", "veth", "peer", "name", f"vb{tag}"],
+            ["link", "set", f"va{tag}", "netns", a], ["link", "set", f"vb{tag}", "netns", b],
+            ["-n", a, "addr", "add", f"{net}.1/24", "dev", f"va{tag}"],
+            ["-n", b, "addr", "add", f"{net}.2/24", "dev", f"vb{tag}"],
+            ["-n", a, "link", "set", f"va{tag}", "up"], ["-n", b, "link", "set", f"vb{tag}", "up"],
+            ["-n", a, "link", "set", "lo", "up"], ["-n", b, "link", "set", "lo", "up"]]
+    for c in cmds:
+        r = subprocess.run(["ip", *c], capture_output=True, text=True, timeout=30)
+        if r.returncode != 0:
+            subprocess.run(["ip", "netns", "del", a], capture_output=True, timeout=30)
+            subprocess.run(["ip", "netns", "del", b], capture_output=True, timeout=30)
+            pytest.skip(f"network namespaces do not work here: ip {' '.join(c)}: {r.stderr.strip()}")
+    return a, b, f"{net}.1"
+
+
+def test_hosts_in_separate_network_namespaces(tmp_path):
+    a, b, addr = _netns_pair()
+    try:
+        port = 7700 + os.getpid() % 200
+        g = write_graph(tmp_path, f"{{listen: [tcp/{addr}:{port}]}}", f"{{connect: [tcp/{addr}:{port}]}}")
+        in_ns = lambda ns, *args: subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "dataflow", *args],
+                                                   cwd=tmp_path, env=ENV, text=True, stdout=subprocess.PIPE,
+                                                   stderr=subprocess.PIPE)
+        pb = in_ns(b, "run", str(g), "--host", "ctl")
+        pa = in_ns(a, "run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"))
+        (ca, _, ea), (cb, _, eb) = finish(pa, pb)
+        assert (ca, cb) == (0, 0), (ea, eb)
+        assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+    finally:
+        subprocess.run(["ip", "netns", "del", a], capture_output=True, timeout=30)
+        subprocess.run(["ip", "netns", "del", b], capture_output=True, timeout=30)
