@@ -6,7 +6,7 @@
 #       --set clock.duration=48s;   results, gains and windows: docs/results.md
 name: sil-pid
 clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
-record: {topics: ["*"], process: logger}
+record: {topics: ["*"], process: control}   # beside the controller: only the sim topics cross
 report: components.report:report
 components:
   reference:
