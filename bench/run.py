@@ -188,34 +188,31 @@ def hosts_loop_hz(ticks: int) -> float:
 
 
 def sil_three_hosts(seconds: float) -> tuple[float, float]:
-    """graphs/sil.yaml with its three placement groups on three hosts meeting through a router:
+    """graphs/sil.yaml with its placement groups on three hosts meeting through a router:
     (real-time factor, wall time per tick [us], i.e. the end-to-end latency of one lockstep tick)."""
     import yaml
     from dataflow.transport import free_port
     port = free_port()
     router = _router(port)
+    data = yaml.safe_load((ROOT / "graphs" / "sil.yaml").read_text())
+    data["hosts"] = {h: {"connect": [f"tcp/127.0.0.1:{port}"]} for h in ("simhost", "ctlhost", "loghost")}
+    data["clock_host"] = "simhost"
+    for name, c in data["components"].items():
+        c["host"] = {"sim": "simhost", "control": "ctlhost"}.get(c.get("process", name), "simhost")
+    data["record"]["host"] = "loghost"
+    data["record"]["process"] = "logger"
+    data["clock"]["duration"] = f"{seconds}s"
+    gp = ROOT / "graphs" / f"_bench_three_hosts_{os.getpid()}.yaml"   # beside sil.yaml: its data paths
+    gp.write_text(yaml.safe_dump(data, sort_keys=False))
     try:
-        with tempfile.TemporaryDirectory() as d:
-            data = yaml.safe_load((ROOT / "graphs" / "sil.yaml").read_text())
-            data["hosts"] = {h: {"connect": [f"tcp/127.0.0.1:{port}"]} for h in ("simhost", "ctlhost", "loghost")}
-            data["clock_host"] = "simhost"
-            for name, c in data["components"].items():
-                c["host"] = {"sim": "simhost", "control": "ctlhost"}.get(c.get("process", name), "simhost")
-            data["record"]["host"] = "loghost"
-            data["clock"]["duration"] = f"{seconds}s"
-            gp = ROOT / "graphs" / f"_bench_three_hosts_{os.getpid()}.yaml"   # relative data paths
-            gp.write_text(yaml.safe_dump(data, sort_keys=False))
-            try:
-                fs = [_follower(gp, h) for h in ("ctlhost", "loghost")]
-                g = parse_graph(gp.read_text(), file=str(gp), base_dir=gp.parent)
-                r = run_multi(g, host="simhost", progress=False)
-                for f in fs:
-                    f.wait(30)
-            finally:
-                gp.unlink()
-            assert r.status == "completed", r.error
-            return r.realtime_factor, r.wall_s / r.ticks * 1e6
+        fs = [_follower(gp, h) for h in ("ctlhost", "loghost")]
+        r = run_multi(parse_graph(gp.read_text(), file=str(gp), base_dir=gp.parent), host="simhost", progress=False)
+        for f in fs:
+            f.wait(30)
+        assert r.status == "completed", r.error
+        return r.realtime_factor, r.wall_s / r.ticks * 1e6
     finally:
+        gp.unlink()
         router.terminate()
         router.wait(10)
 

@@ -12,7 +12,6 @@ import json
 import os
 import pathlib
 import tempfile
-import threading
 from typing import Any, Callable
 
 from .units import parse_duration

@@ -21,7 +21,7 @@ from typing import Any
 
 from .clock import monotonic_ns
 from .graph import Graph
-from .runtime import Progress, RunResult, _Signals, recorder_info
+from .runtime import RunResult, _Signals, recorder_info
 
 __all__ = ["follow", "run_router"]
 

@@ -21,7 +21,7 @@ from typing import Any
 import yaml
 
 from .component import Component, Output
-from .graph import RECORDER, Graph, GraphError, parse_graph
+from .graph import Graph, GraphError, parse_graph
 from .log import LogError, fast_messages, log_info, read_metadata
 from .message import message_type_from_schema
 from .sample import Sample

@@ -103,7 +103,6 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     stop_pub = publisher(session, ctl_key(run_id, "stop"))
     horizon_pub = publisher(session, ctl_key(run_id, "horizon"))
     event_pub = publisher(session, ctl_key(run_id, "event"))
-    comp_proc = {c.name: c.process for c in graph.components.values()}
 
     def on_progress(zs) -> None:
         proc = str(zs.key_expr).rsplit("/", 1)[-1]
@@ -352,7 +351,6 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
                 code = w.wait(2.0)
             except subprocess.TimeoutExpired:
                 code = None
-            comps = ", ".join(groups[proc])
             raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
                          + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
                             else f"did not open its zenoh session within {start_timeout:g} s"),

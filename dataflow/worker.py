@@ -94,7 +94,6 @@ class Worker:
         sys.stdout.write(f"endpoint {endpoint}\n")
         sys.stdout.flush()
         self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
-        local_topics = {o.topic for n in self.nodes for o in n.out_list}
         consumers = {}
         for c in self.graph.components.values():
             for e in c.inputs:

@@ -1,7 +1,6 @@
 """Reading policies, periods and delays, through the harness and through whole graphs."""
 
 import textwrap
-from dataclasses import dataclass
 
 import pytest
 

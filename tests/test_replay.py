@@ -156,7 +156,6 @@ def test_compare_reports_a_missing_topic(demo_log, tmp_path, capsys):
 
 
 def test_recover_keeps_a_prefix_at_every_cut(demo_log, tmp_path):
-    g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=30s"])
     full = tmp_path / "full.mcap"
     # small chunks so that cuts land inside and between many of them
     text = (ROOT / "graphs" / "demo.yaml").read_text().replace('record: {topics: ["*"]}',
