@@ -227,3 +227,14 @@ def test_realtime_multi_process_overruns_are_counted_and_blamed_per_process(tmp_
     assert sum(r.overruns_by_component.values()) == r.overruns
     assert set(r.overruns_by_component) <= {"plant", "controller", "setpoint", "recorder"}
     assert log_info(p).topics["clock/overrun"].count == r.overruns
+
+
+@pytest.mark.parametrize("dispatch", ["direct", "queue"])
+def test_every_dispatch_mode_gives_the_same_log(tmp_path, monkeypatch, dispatch):
+    monkeypatch.setenv("DATAFLOW_DISPATCH", dispatch)     # read by each worker at start
+    g = parse_graph(POLICY_GRAPH, file="m.yaml")
+    a, b = tmp_path / "single.mcap", tmp_path / f"{dispatch}.mcap"
+    assert run(g, "single", a).status == "completed"
+    r = run(g, "multi", b)
+    assert r.status == "completed", r.error
+    assert messages(a) == messages(b)
