@@ -246,3 +246,13 @@ def test_loop_replays_the_window_again_with_times_that_keep_increasing(demo_log,
     span = 1_005_000_000                      # the window [1 s, 2 s] and one tick
     for m in ys:                              # every sample is the recorded one, a whole span later
         assert m[4] == orig[1_000_000_000 + (m[1] - 1_000_000_000) % span]
+
+
+def test_info_describes_a_log(demo_log, capsys):
+    assert main(["info", str(demo_log), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["graph"] == "demo" and d["status"] == "completed" and d["messages"] == 6000
+    assert d["topics"]["plant/y"] == {"schema": "components/msg/Scalar", "count": 2000, "rate_hz": 200.0}
+    assert main(["info", str(demo_log), "--graph"]) == 0
+    out = capsys.readouterr().out
+    assert "plant/y" in out and "type: components.demo:FirstOrderPlant" in out
