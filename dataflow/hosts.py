@@ -56,10 +56,17 @@ def follow(graph: Graph, host: str, *, record_path: pathlib.Path | None, run_id:
                     cv.notify_all()
             subs.append(liv.declare_subscriber(f"dataflow/_runs/{graph.name}/*", on_run, history=True))
             deadline = monotonic_ns() + int(start_timeout * 1e9)
-            with cv:
-                while not state["runs"] and monotonic_ns() < deadline:
-                    cv.wait(0.1)
-                runs = sorted(state["runs"])
+            from .transport import poll_tokens
+            while True:
+                with cv:
+                    if state["runs"] or monotonic_ns() >= deadline:
+                        runs = sorted(state["runs"])
+                        break
+                    cv.wait(0.2)
+                # and ask now and then, in case the subscriber missed the declaration
+                found = poll_tokens(session, f"dataflow/_runs/{graph.name}/*", 0.3)
+                with cv:
+                    state["runs"].update(k.rsplit("/", 1)[-1] for k in found)
             if not runs:
                 return RunResult("?", "failed", 0, 0.0, (monotonic_ns() - t0) / 1e9, None,
                                  error=f"host {host!r}: no run of graph {graph.name!r} from clock host "

@@ -24,7 +24,7 @@ from typing import Any
 from .clock import Clock, monotonic_ns
 from .graph import RECORDER, Graph
 from .runtime import Progress, RunResult, _Signals, new_run_id, recorder_info
-from .transport import ctl_key, live_key, open_listening, prepare_runtime_env, publisher, ready_key
+from .transport import ctl_key, live_key, open_listening, poll_tokens, prepare_runtime_env, publisher, ready_key
 
 _Q = struct.Struct("<q")
 
@@ -166,6 +166,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                           start_timeout=start_timeout, python=python, workers=workers, logs=logs)
             # ---- wait until every process is ready ------------------------------------------
             deadline = monotonic_ns() + int(start_timeout * 1e9)
+            polled = monotonic_ns()
             with st.cv:
                 while len(st.ready) < len(procs):
                     dead = _dead(workers)
@@ -184,6 +185,14 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         raise _Abort(f"start timeout ({start_timeout:g} s): component(s) "
                                      f"{', '.join(comps)}{where} did not announce themselves")
                     st.cv.wait(0.05)
+                    if monotonic_ns() - polled > 1_000_000_000:   # a fallback query now and then
+                        polled = monotonic_ns()
+                        st.cv.release()
+                        try:
+                            found = poll_tokens(session, ready_key(run_id, "*"), 0.3)
+                        finally:
+                            st.cv.acquire()
+                        st.ready.update(k.rsplit("/", 1)[-1] for k in found)
             # ---- run ------------------------------------------------------------------------
             if on_start is not None:
                 on_start(run_id)

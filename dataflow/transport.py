@@ -135,3 +135,16 @@ def publisher(session: Any, key: str):
     import zenoh
     return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
                                      reliability=zenoh.Reliability.RELIABLE, express=True)
+
+
+def poll_tokens(session: Any, key: str, timeout: float = 0.5) -> set[str]:
+    """The keys of the liveliness tokens alive under ``key`` now (a query; a fallback for a
+    liveliness subscriber that missed a declaration)."""
+    out = set()
+    try:
+        for reply in session.liveliness().get(key, timeout=timeout):
+            if reply.ok is not None:
+                out.add(str(reply.ok.key_expr))
+    except Exception:
+        pass
+    return out

@@ -333,8 +333,17 @@ class Worker:
             timeout = float(self.spec.get("start_timeout", 30.0))
             from .clock import monotonic_ns
             deadline = monotonic_ns() + int(timeout * 1e9)
+            from .transport import poll_tokens
+            polled = monotonic_ns()
             while not (got_all.is_set() or self.finished.is_set()) and monotonic_ns() < deadline:
                 got_all.wait(0.05)          # a failure or a stop while starting ends the wait too
+                if not got_all.is_set() and monotonic_ns() - polled > 1_000_000_000:
+                    polled = monotonic_ns()   # a fallback query, in case a declaration was missed
+                    for k in poll_tokens(self.session, live_key(self.run_id, "*", "*"), 0.3):
+                        parts = k.split("/")
+                        seen.add((parts[-2], parts[-1]))
+                    if everyone <= seen:
+                        got_all.set()
             if self.finished.is_set():
                 pass
             elif not got_all.is_set():

@@ -44,6 +44,8 @@ def write_graph(tmp_path, sim, ctl, duration="4s"):
 
 
 def start(*args, cwd):
+    if args and args[0] == "run" and "--start-timeout" not in args:
+        args = (*args, "--start-timeout", "25")   # a failure to meet reports before the test's timeout
     return subprocess.Popen([sys.executable, "-m", "dataflow", *args], cwd=cwd, env=ENV, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
