@@ -94,7 +94,8 @@ def follow(graph: Graph, host: str, *, record_path: pathlib.Path | None, run_id:
         with _Signals() as sig:
             try:
                 spawn_workers(graph, local, run_id=run_id, sup_ep=ep, record_path=record_path, info=info,
-                              start_timeout=start_timeout, python=python, workers=workers, logs=logs)
+                              start_timeout=start_timeout, python=python, workers=workers, logs=logs,
+                              mesh=False)
                 while True:
                     with cv:
                         if state["stop"] is not None:

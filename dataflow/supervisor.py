@@ -163,7 +163,8 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
     with _Signals() as sig:
         try:
             spawn_workers(graph, local, run_id=run_id, sup_ep=sup_ep, record_path=record_path, info=info,
-                          start_timeout=start_timeout, python=python, workers=workers, logs=logs)
+                          start_timeout=start_timeout, python=python, workers=workers, logs=logs,
+                          mesh=not (hs or connect or listen))
             # ---- wait until every process is ready ------------------------------------------
             deadline = monotonic_ns() + int(start_timeout * 1e9)
             polled = monotonic_ns()
@@ -320,8 +321,11 @@ class _Abort(Exception):
 
 def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
                   record_path: pathlib.Path | None, info: dict, start_timeout: float, python: str | None,
-                  workers: dict, logs: dict) -> None:
-    """Start the workers of the placement groups ``local``; each connects to ``sup_ep``."""
+                  workers: dict, logs: dict, mesh: bool = True) -> None:
+    """Start the workers of the placement groups ``local``; each connects to ``sup_ep`` and, with
+    ``mesh``, to the workers started before it (one direct link per pair).  Behind a router-mode
+    session (hosts, --connect) the workers are zenoh clients of that router: peers behind a router
+    left a worker's token unseen now and then."""
     groups = graph.processes()
     host = "127.0.0.1"
     specs = {}
@@ -348,7 +352,8 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
     deadline = monotonic_ns() + int(start_timeout * 1e9)
     for proc in local:
         w = workers[proc]
-        spec = dict(specs[proc], connect=[sup_ep] + endpoints)
+        spec = dict(specs[proc], connect=[sup_ep] + (endpoints if mesh else []),
+                    mode="peer" if mesh else "client")
         try:
             w.stdin.write(json.dumps(spec).encode())
             w.stdin.close()

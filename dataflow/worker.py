@@ -23,7 +23,7 @@ from typing import Any
 from .executor import Executor, StepError
 from .graph import RECORDER, parse_graph
 from .runtime import RunError, build_nodes, start_components, _teardown
-from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening,
+from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening, open_session,
                         publisher, ready_key)
 from .sample import Sample
 
@@ -90,7 +90,10 @@ class Worker:
     # ----- zenoh wiring ------------------------------------------------------------------------
     def open(self) -> None:
         s = self.spec
-        self.session, endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
+        if s.get("mode") == "client":   # behind the host's router: it routes for us
+            self.session, endpoint = open_session(mode="client", connect=s["connect"]), "client"
+        else:
+            self.session, endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
         sys.stdout.write(f"endpoint {endpoint}\n")
         sys.stdout.flush()
         self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
