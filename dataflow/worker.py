@@ -32,22 +32,16 @@ _Q = struct.Struct("<q")
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
 
 
-# How samples reach the executor (bench/run.py measures the three side by side):
+# How samples reach the executor:
 #   callback: zenoh-python runs the plain callback on its own Python thread, which steps and puts
 #             (the fastest here with the low-latency transport);
-#   direct:   on zenoh's network thread itself;
 #   queue:    callbacks only enqueue, one executor thread steps and puts (never blocks zenoh's
 #             threads in a put: the safe choice for heavy traffic, about twice the latency).
+# (Running on zenoh's network thread itself, Callback(indirect=False), was slower with the
+# low-latency transport and failed a run now and then: dropped.)
 DISPATCH = os.environ.get("DATAFLOW_DISPATCH", "callback")
-if DISPATCH not in ("callback", "direct", "queue"):
-    raise SystemExit(f"DATAFLOW_DISPATCH={DISPATCH!r}: expected callback, direct or queue")
-
-
-def _direct(fn):
-    if DISPATCH != "direct":
-        return fn
-    import zenoh
-    return zenoh.handlers.Callback(fn, indirect=False)
+if DISPATCH not in ("callback", "queue"):
+    raise SystemExit(f"DATAFLOW_DISPATCH={DISPATCH!r}: expected callback or queue")
 
 
 class Worker:
@@ -111,7 +105,7 @@ class Worker:
         self._subs = []
         for topic in self.ex.remote_topics():
             self._subs.append(self.session.declare_subscriber(data_key(self.run_id, topic),
-                                                              _direct(self._receiver(topic))))
+                                                              self._receiver(topic)))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "horizon"), self._on_horizon))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "stop"), self._on_stop))
         self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event))

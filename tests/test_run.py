@@ -229,7 +229,7 @@ def test_realtime_multi_process_overruns_are_counted_and_blamed_per_process(tmp_
     assert log_info(p).topics["clock/overrun"].count == r.overruns
 
 
-@pytest.mark.parametrize("dispatch", ["direct", "queue"])
+@pytest.mark.parametrize("dispatch", ["queue"])
 def test_every_dispatch_mode_gives_the_same_log(tmp_path, monkeypatch, dispatch):
     monkeypatch.setenv("DATAFLOW_DISPATCH", dispatch)     # read by each worker at start
     g = parse_graph(POLICY_GRAPH, file="m.yaml")
