@@ -312,9 +312,11 @@ class Worker:
                 self.fail(exc.component, str(exc))
                 raise
             liv = self.session.liveliness()
-            sup = liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor, history=True)
+            # tokens first, then the liveliness subscribers: no callback of ours runs while we
+            # declare (a worker now and then never got its tokens out with the other order)
             for n in self.nodes:
                 tokens.append(liv.declare_token(live_key(self.run_id, self.process, n.name)))
+            sup = liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor, history=True)
             # ready once this process sees every component of the graph: their subscribers were
             # declared before their tokens, so our publications now reach them
             everyone = {(c.process, c.name) for c in self.graph.components.values()}
