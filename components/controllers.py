@@ -340,8 +340,9 @@ class FlatnessController(_Tracker):
     """Flatness-based control on the nominal 3-DoF bicycle with linear tires (appendix):
     flat outputs z1 = V_x, z2 = m L_f V_y - I_z r tracked against the recorded drive's
     (V_x, V_y, r) carried by the reference; [T; delta] = Delta^-1 (v - Phi) (exact inversion,
-    the C_f delta^2 term folded into the torque).  As in the paper, no position feedback: the
-    lateral deviation is not a controlled output of this controller.
+    the C_f delta^2 term folded into the torque).  The paper's flat outputs carry no position;
+    the outer lateral-position loop of :class:`FlatPosition` (on by default, not in the paper)
+    corrects the z2 reference from e_y so the car does not drift off the path.
     """
 
     kind = "flat"
