@@ -28,6 +28,8 @@ def first_order_step(y: float, u: float, gain: float, tau: float, dt: float) -> 
 class FirstOrderPlant(Component):
     """y' = (gain u - y) / tau; publishes y at the start of each tick, then integrates over it."""
 
+    tunable = frozenset({"gain", "tau"})   # an event may change them mid-run (the state stays)
+
     @dataclass(frozen=True)
     class Params:
         gain: float = 2.0      # [-]
@@ -74,6 +76,7 @@ class PIController(Component):
     """u = kp e + ki int e with output limits and clamping anti-windup."""
 
     kind = "pi"
+    tunable = frozenset({"kp", "ki"})
 
     @dataclass(frozen=True)
     class Params:

@@ -122,6 +122,8 @@ class Component:
     """
 
     Params: ClassVar[type] = NoParams
+    #: params a graph's ``events:`` section may change during a run (see :meth:`on_params`)
+    tunable: ClassVar[frozenset[str]] = frozenset()
     inputs_spec: ClassVar[dict[str, Input]] = {}
     outputs_spec: ClassVar[dict[str, Output]] = {}
 
@@ -166,6 +168,12 @@ class Component:
 
     def teardown(self) -> None:
         """Release what setup acquired. Called once, on every way out of a run."""
+
+    def on_params(self, old: Any) -> None:
+        """An event changed ``self.params`` (was ``old``) just before this tick's step.  Re-derive
+        what depends on them and keep the dynamic state.  The default calls :meth:`setup` again,
+        which suits components whose setup only derives constants from their params."""
+        self.setup()
 
     # ----- optional hooks for runtime-provided components ------------------------------------
     def run_info(self, info: dict[str, Any]) -> None:

@@ -96,8 +96,9 @@ class Node:
     """A component with its input buffers and output ports, as the executor runs it."""
 
     def __init__(self, comp: Component, period: int, inputs: list[InBuffer], n_ticks: int,
-                 tick_ns: int, start_ns: int = 0):
+                 tick_ns: int, start_ns: int = 0, events: dict | None = None):
         self.comp = comp
+        self.events = events or {}    # _event_<name> port -> ((param path, value), ...)
         self.start_ns = start_ns
         self.name = comp.name
         self.period = period
@@ -135,6 +136,10 @@ class Node:
         new = []
         for b in self.inputs:
             got = b.take(k)
+            if b.port in self.events:
+                if got:
+                    self._apply_event(k, now, self.events[b.port])
+                continue
             if got:
                 new.append(b.port)
             pol = b.policy
@@ -169,6 +174,20 @@ class Node:
             self.failed = True
             raise
         self.next_tick = k + self.period
+
+    def _apply_event(self, k: int, now: int, changes: tuple) -> None:
+        from .events import replace_path
+        comp = self.comp
+        old = comp.params
+        try:
+            new = old
+            for path, value in changes:
+                new = replace_path(new, path, value)
+            comp.params = new
+            comp.on_params(old)
+        except Exception as exc:
+            self.failed = True
+            raise StepError(self.name, k, now, f"event: {type(exc).__name__}: {exc}") from exc
 
     def publish(self, k: int, now: int, result: dict | None) -> None:
         if result:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import fnmatch
 import importlib
+import math
 import pathlib
 import re
 import sys
@@ -18,6 +19,7 @@ from typing import Any
 import yaml
 
 from .component import POLICIES, Component, Input
+from .events import EVENTS, Event, EventSource, EventSpec, get_path
 from .params import ParamError, build_params
 from .units import parse_duration
 
@@ -28,11 +30,13 @@ RECORDER = "recorder"
 _FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host",
-             "cpus"}
+             "cpus", "events"}
 _CLOCK_KEYS = {"period", "duration", "mode", "speed", "window", "start"}
 _RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size"}
 _COMP_KEYS = {"type", "params", "inputs", "period", "process", "host", "description"}
 _INPUT_KEYS = {"from", "delay", "policy", "tolerance"}
+_EVENT_KEYS = {"name", "at", "when", "set", "description"}
+_WHEN_KEYS = {"topic", "field", "above", "below"}
 
 
 class GraphError(ValueError):
@@ -89,6 +93,7 @@ class ComponentSpec:
     seed: int
     outputs: dict = dataclasses.field(default_factory=dict)   # port -> Output (class's, or per params)
     input_ports: dict = dataclasses.field(default_factory=dict)  # port -> Input
+    events: dict = dataclasses.field(default_factory=dict)  # _event_<name> port -> ((param path, value), ...)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -319,7 +324,11 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
         raise ctx.err(("components",), "expected a mapping of at least one component")
     specs: dict[str, ComponentSpec] = {}
     for cname, craw in comps_raw.items():
+        if cname == EVENTS:
+            raise ctx.err(("components", cname), "the name 'events' is reserved for the events: section's source")
         specs[cname] = _component(cname, craw, clock, seed, base, ctx, record is not None)
+    if data.get("events") is not None:
+        _events(data["events"], specs, clock, seed, base, ctx)
     _check_edges(specs, ctx)
     if record is not None:
         rec = _recorder_spec(data.get("record") or {}, record, specs, clock, seed, ctx)
@@ -568,6 +577,117 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
             raise ctx.err(path + ("inputs",), f"input {port!r} is not connected")
     return ComponentSpec(name, raw["type"], cls, params, raw_params, tuple(edges), period, process, host,
                          derive_seed(seed, name), dict(outputs), dict(declared))
+
+
+def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: int, base: pathlib.Path,
+            ctx: _Ctx) -> None:
+    """The ``events:`` section -> an ``events`` source component, and one input per target."""
+    if not isinstance(raw, list) or not raw:
+        raise ctx.err(("events",), "expected a list of events, each with at or when, and set")
+    schedule: list[EventSpec] = []
+    targets: dict[str, dict] = {}        # component -> {port: changes}
+    for i, ev in enumerate(raw):
+        path = ("events", i)
+        if not isinstance(ev, dict):
+            raise ctx.err(path, "expected a mapping with name, at or when, and set")
+        for k in ev:
+            if k not in _EVENT_KEYS:
+                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_EVENT_KEYS))})")
+        name = ev.get("name", f"e{i}")
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise ctx.err(path + ("name",), "event names are lower-case identifiers (a-z, 0-9, _)")
+        if any(e.name == name for e in schedule):
+            raise ctx.err(path + ("name",), f"two events are named {name!r}")
+        if ("at" in ev) == ("when" in ev):
+            raise ctx.err(path, "an event has exactly one of at (a time) or when (a condition)")
+        at_ns, cond = None, {}
+        if "at" in ev:
+            at_ns = _duration(ev["at"], path + ("at",), ctx, positive=False)
+        else:
+            cond = _when(ev["when"], specs, path + ("when",), ctx)
+        changes = _event_changes(ev.get("set"), specs, base, path + ("set",), ctx)
+        spec = EventSpec(name, i, at_ns, changes=tuple(changes), **cond)
+        schedule.append(spec)
+        for comp, ppath, value in changes:
+            targets.setdefault(comp, {}).setdefault(f"_event_{name}", []).append((ppath, value))
+    first = specs[schedule[0].changes[0][0]]
+    params = EventSource.Params(schedule=tuple(schedule), start_ns=clock.start_ns)
+    ins, outs = EventSource.ports_for(params)
+    edges = tuple(EdgeSpec(f"when_{e.name}", *e.topic.split("/"), delay=1, policy="latest")
+                  for e in schedule if e.topic)
+    specs[EVENTS] = ComponentSpec(EVENTS, "dataflow.events:EventSource", EventSource, params, {}, edges, 1,
+                                  first.process, first.host, derive_seed(seed, EVENTS), outs, ins)
+    for comp, ports in targets.items():
+        c = specs[comp]
+        extra = tuple(EdgeSpec(port, EVENTS, port[len("_event_"):], 0, "fifo") for port in ports)
+        specs[comp] = dataclasses.replace(
+            c, inputs=c.inputs + extra,
+            input_ports={**c.input_ports, **{port: Input(Event, "fifo") for port in ports}},
+            events={port: tuple(ch) for port, ch in ports.items()})
+
+
+def _when(raw: Any, specs: dict[str, ComponentSpec], path: tuple, ctx: _Ctx) -> dict:
+    if not isinstance(raw, dict):
+        raise ctx.err(path, "expected {topic: component/port, field: NAME, above: X} (or below: X)")
+    for k in raw:
+        if k not in _WHEN_KEYS:
+            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_WHEN_KEYS))})")
+    topic = raw.get("topic")
+    if not isinstance(topic, str) or topic.count("/") != 1:
+        raise ctx.err(path + ("topic",), f"expected component/port, got {topic!r}")
+    src, port = topic.split("/")
+    if src not in specs or port not in specs[src].outputs:
+        known = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.outputs)
+        raise ctx.err(path + ("topic",), f"no topic {topic!r} (topics: {', '.join(known)})")
+    mtype = specs[src].outputs[port].type
+    fld = raw.get("field")
+    numeric = [f for f, t in zip(mtype.fields, mtype.field_types) if t != "bool"]
+    if fld not in numeric:
+        raise ctx.err(path + ("field",), f"{topic} ({mtype.__name__}) has no numeric field {fld!r} "
+                      f"(fields: {', '.join(numeric)})")
+    if ("above" in raw) == ("below" in raw):
+        raise ctx.err(path, "a condition has exactly one of above: X or below: X")
+    key = "above" if "above" in raw else "below"
+    thr = raw[key]
+    if isinstance(thr, bool) or not isinstance(thr, (int, float)) or not math.isfinite(thr):
+        raise ctx.err(path + (key,), f"expected a number, got {thr!r}")
+    return {"topic": topic, "field": fld, "above": key == "above", "threshold": float(thr)}
+
+
+def _event_changes(raw: Any, specs: dict[str, ComponentSpec], base: pathlib.Path, path: tuple,
+                   ctx: _Ctx) -> list:
+    import copy
+    if not isinstance(raw, dict) or not raw:
+        raise ctx.err(path, "expected a mapping COMPONENT.PARAM: VALUE")
+    out = []
+    for key, value in raw.items():
+        kpath = path + (key,)
+        parts = str(key).split(".")
+        if len(parts) < 2 or not all(parts):
+            raise ctx.err(kpath, "expected COMPONENT.PARAM")
+        comp, ppath = parts[0], tuple(parts[1:])
+        c = specs.get(comp)
+        if c is None or comp == RECORDER:
+            raise ctx.err(kpath, f"no component {comp!r} (components: {', '.join(n for n in specs if n != RECORDER)})")
+        tunable = getattr(c.cls, "tunable", frozenset())
+        if ppath[0] not in tunable:
+            raise ctx.err(kpath, f"{c.cls.__name__}.{ppath[0]} cannot change during a run "
+                          f"(tunable: {', '.join(sorted(tunable)) or 'none'})")
+        raw_params = copy.deepcopy(c.raw_params)
+        cur = raw_params
+        for p in ppath[:-1]:
+            nxt = cur.get(p)
+            if not isinstance(nxt, dict):
+                nxt = cur[p] = {}
+            cur = nxt
+        cur[ppath[-1]] = value
+        try:
+            built = build_params(c.cls.Params, raw_params, base_dir=base)
+        except ParamError as exc:
+            inner = exc.key not in ("", "params", ".".join(ppath))
+            raise ctx.err(kpath, f"{exc.key}: {exc.message}" if inner else exc.message) from None
+        out.append((comp, ppath, get_path(built, ppath)))
+    return out
 
 
 def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:

@@ -127,7 +127,8 @@ def build_nodes(graph: Graph, names: list[str] | None = None, *, record_path: pa
                 for e in spec.inputs]
         if info is not None:
             comp.run_info(info)
-        nodes.append(Node(comp, spec.period, bufs, n_ticks, graph.clock.period_ns, graph.clock.start_ns))
+        nodes.append(Node(comp, spec.period, bufs, n_ticks, graph.clock.period_ns, graph.clock.start_ns,
+                          events=spec.events))
     return nodes
 
 
