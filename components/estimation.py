@@ -35,9 +35,9 @@ Two implementations: :func:`f_estimate_batch` (reference, scipy) and :class:`Rec
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from numba import njit, types
+from numba.extending import intrinsic
 from scipy.signal import savgol_coeffs
 
 __all__ = [
@@ -48,6 +48,8 @@ __all__ = [
     "f_estimate_batch",
     "RecursiveFEstimator",
     "continuous_f_estimate",
+    "fma",
+    "DOT_MODE",
 ]
 
 
@@ -161,22 +163,143 @@ def continuous_f_estimate(z_fun, u_fun, t: float, tau: float, alpha: float, nu: 
     raise ValueError(f"nu must be 1 or 2, got {nu}")
 
 
-@dataclass
-class _Integrator:
-    """nu-fold integral of the held input; p is P, v is V (only for nu = 2)."""
+# ----------------------------------------------------------------------------- compiled hot path
+#
+# The per-step update of RecursiveFEstimator runs in one numba kernel over one float64 state
+# array.  Its float operations are those of the NumPy/Python reference formulation, in the same
+# order (numba emits no contraction or re-association without fastmath), so the estimates are
+# bit-identical to it.  The one NumPy call of the old hot path, F = np.dot(a, S) over nu + 1 <= 3
+# moment sums, is reproduced as what the BLAS does for such short vectors: a sequential sum of
+# products started at 0.0, with each product fused into the sum (an FMA) when the machine's
+# ddot kernel fuses them (OpenBLAS on AVX2/AVX-512 cores does).  Which of the two the local
+# np.dot does is checked at import on random vectors (:data:`DOT_MODE`); if neither matches,
+# the kernel hands the product back to np.dot.  The re-basing (every ``rebase_every`` steps)
+# stays in NumPy, exactly as before.
 
-    nu: int
-    ts: float
-    p: float = 0.0
-    v: float = 0.0
 
-    def advance(self, u_prev: float) -> None:
-        ts = self.ts
-        if self.nu == 1:
-            self.p += ts * u_prev
+@intrinsic
+def _fma_intrinsic(typingctx, a, b, c):
+    """a * b + c with one rounding (llvm.fma: the FMA instruction, or libm's exact fma)."""
+    if not all(isinstance(t, types.Float) for t in (a, b, c)):
+        return None
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@njit("float64(float64, float64, float64)", cache=True)
+def fma(a: float, b: float, c: float) -> float:
+    """Fused multiply-add a * b + c, rounded once (Python 3.11 has no math.fma)."""
+    return _fma_intrinsic(a, b, c)
+
+
+@njit("float64(float64[::1], float64[::1], int64)", cache=True)
+def _dot_kernel(a, s, mode):
+    acc = 0.0
+    if mode == 0:
+        for i in range(a.shape[0]):
+            acc = _fma_intrinsic(s[i], a[i], acc)
+    else:
+        for i in range(a.shape[0]):
+            acc = acc + s[i] * a[i]
+    return 0.0 + acc
+
+
+def _probe_dot_mode() -> int:
+    """0: np.dot on 2- and 3-vectors is a sequential FMA chain; 1: sequential, unfused; 2: neither."""
+    rng = np.random.default_rng(20261212)
+    for mode in (0, 1):
+        ok = True
+        for k in range(400):
+            n = 2 + k % 2
+            a = rng.standard_normal(n) * 10.0 ** rng.integers(-3, 4, n)
+            s = rng.standard_normal(n) * 10.0 ** rng.integers(-3, 4, n)
+            if float(np.dot(a, s)) != _dot_kernel(a, s, mode):
+                ok = False
+                break
+        if ok:
+            return mode
+    return 2
+
+
+#: How the hot path reproduces np.dot(a, S) on this machine (see :func:`_probe_dot_mode`).
+DOT_MODE = _probe_dot_mode()
+
+# state array of one estimator: scalars, then the ring buffer of w
+_P, _V, _W0, _S0, _S1, _S2, _A0, _A1, _A2 = range(9)
+_XO, _XN, _XO2, _XN2, _ALPHA, _TS, _HTS2 = range(9, 16)
+_NU, _N, _HEAD, _COUNT, _SINCE, _EVERY, _FLAG, _DOT = range(16, 24)
+_BUF = 24
+# _FLAG after a NaN return: why the kernel returned no estimate
+_OK, _NOT_READY, _REBASE, _NEED_DOT = 0, 1, 2, 3
+
+
+@njit("float64(float64[::1], float64, float64)", cache=True)
+def _update_kernel(st, z, u):
+    """One step of RecursiveFEstimator.update (reference formulation: see the class)."""
+    nu = int(st[_NU])
+    n1 = int(st[_N]) + 1
+    count = int(st[_COUNT])
+    if count > 0:
+        ts = st[_TS]
+        if nu == 1:
+            st[_P] += ts * u
         else:
-            self.p += ts * self.v + 0.5 * ts * ts * u_prev
-            self.v += ts * u_prev
+            st[_P] += ts * st[_V] + st[_HTS2] * u
+            st[_V] += ts * u
+    w_new = z - st[_ALPHA] * st[_P] - st[_W0]
+    if count < n1:
+        st[_BUF + count] = w_new
+        count += 1
+        st[_COUNT] = count
+        if count < n1:
+            st[_FLAG] = _NOT_READY
+        else:
+            st[_HEAD] = 0.0
+            st[_FLAG] = _REBASE
+        return np.nan
+    head = int(st[_HEAD])
+    w_old = st[_BUF + head]
+    st[_BUF + head] = w_new
+    head += 1
+    if head == n1:
+        head = 0
+    st[_HEAD] = head
+    # sums over the samples that stay, then shift their index by -1
+    t0 = st[_S0] - w_old
+    t1 = st[_S1] - st[_XO] * w_old
+    if nu == 1:
+        st[_S0] = t0 + w_new
+        st[_S1] = t1 - t0 + st[_XN] * w_new
+    else:
+        t2 = st[_S2] - st[_XO2] * w_old
+        st[_S0] = t0 + w_new
+        st[_S1] = t1 - t0 + st[_XN] * w_new
+        st[_S2] = t2 - 2.0 * t1 + t0 + st[_XN2] * w_new
+    since = st[_SINCE] + 1.0
+    st[_SINCE] = since
+    if since >= st[_EVERY]:
+        st[_FLAG] = _REBASE
+        return np.nan
+    mode = st[_DOT]
+    if mode == 0.0:
+        acc = _fma_intrinsic(st[_S0], st[_A0], 0.0)
+        acc = _fma_intrinsic(st[_S1], st[_A1], acc)
+        if nu == 2:
+            acc = _fma_intrinsic(st[_S2], st[_A2], acc)
+    elif mode == 1.0:
+        acc = 0.0 + st[_S0] * st[_A0]
+        acc = acc + st[_S1] * st[_A1]
+        if nu == 2:
+            acc = acc + st[_S2] * st[_A2]
+    else:
+        st[_FLAG] = _NEED_DOT
+        return np.nan
+    st[_FLAG] = _OK
+    return 0.0 + acc
 
 
 class RecursiveFEstimator:
@@ -194,6 +317,17 @@ class RecursiveFEstimator:
     Call :meth:`update` once per sample with the new output z_k and the input u_{k-1} that was held
     over [t_{k-1}, t_k] (0.0 or None at the first sample).  It returns F_est_k, or None while the
     window is not full (fewer than N + 1 samples).
+
+    Reference formulation, per step (Python floats; the compiled kernel does exactly these
+    operations in this order)::
+
+        if k > 0:  P += Ts u_prev                              (nu = 1)
+                   P += Ts V + (0.5 Ts) Ts u_prev;  V += Ts u_prev   (nu = 2)
+        w_new = z - alpha P - w0
+        ring: w_old leaves, w_new enters;  t0 = S0 - w_old;  t1 = S1 - x_old w_old
+        nu = 1:  S = [t0 + w_new, t1 - t0 + x_new w_new]
+        nu = 2:  t2 = S2 - x_old^2 w_old;  S = [.., .., t2 - 2 t1 + t0 + x_new^2 w_new]
+        F = np.dot(a, S)
     """
 
     def __init__(self, nu: int, ts: float, tau: float, alpha: float, rebase_every: int = 64):
@@ -219,80 +353,65 @@ class RecursiveFEstimator:
         return np.vander(self._x, self.nu + 1, increasing=True) @ self._a
 
     def reset(self) -> None:
-        self._int = _Integrator(self.nu, self.ts)
-        self._buf = np.zeros(self.n + 1)  # w values, ring
-        self._head = 0  # index of the oldest sample once full
-        self._count = 0
-        self._s = np.zeros(self.nu + 1)
-        self._since_rebase = 0
-        self._w0 = 0.0  # constant removed from every w (annihilated by the kernel)
+        n, nu = self.n, self.nu
+        st = np.zeros(_BUF + n + 1)
+        st[_A0:_A0 + nu + 1] = self._a
+        xo, xn, ts = self._x_old, self._x_new, self.ts
+        st[_XO], st[_XN], st[_XO2], st[_XN2] = xo, xn, xo * xo, xn * xn
+        st[_ALPHA], st[_TS], st[_HTS2] = self.alpha, ts, 0.5 * ts * ts
+        st[_NU], st[_N], st[_EVERY], st[_DOT] = nu, n, self.rebase_every, DOT_MODE
+        self._st = st
+        self._buf = st[_BUF:]  # w values, ring (a view of the state)
+        self._s = st[_S0:_S0 + nu + 1]  # the moment sums (a view of the state)
         self.last = None
 
-    def _recompute(self) -> None:
-        """Exact moment sums from the ring buffer (oldest first)."""
-        w = np.roll(self._buf, -self._head)
-        self._s = np.array([np.dot(self._x**m, w) for m in range(self.nu + 1)])
-
     def _rebase(self) -> None:
-        integ = self._int
+        st, buf = self._st, self._buf
         n = self.n
+        head = int(st[_HEAD])
         # buffer ages: oldest at offset 0 (time t_k - N Ts) .. newest at offset N (time t_k)
         ages = (n - np.arange(n + 1)) * self.ts  # t_k - t_i
-        order = (self._head + np.arange(n + 1)) % (n + 1)
+        order = (head + np.arange(n + 1)) % (n + 1)
         if self.nu == 1:
             # P~ = P - P_k; w~ = w + alpha P_k
-            self._buf[order] += self.alpha * integ.p
-            integ.p = 0.0
+            buf[order] += self.alpha * float(st[_P])
+            st[_P] = 0.0
         else:
             # P~(t) = P(t) - P_k - V_k (t - t_k); V~ = V - V_k; w~_i = w_i + alpha (P_k - V_k age_i)
-            self._buf[order] += self.alpha * (integ.p - integ.v * ages)
-            integ.p = 0.0
-            integ.v = 0.0
+            buf[order] += self.alpha * (float(st[_P]) - float(st[_V]) * ages)
+            st[_P] = 0.0
+            st[_V] = 0.0
         # remove the newest w as a constant offset (z may sit far from 0)
-        newest = self._buf[(self._head - 1) % (n + 1)]
-        self._buf -= newest
-        self._w0 += newest
-        self._recompute()
-        self._since_rebase = 0
+        newest = buf[(head - 1) % (n + 1)]
+        buf -= newest
+        st[_W0] += newest
+        # exact moment sums from the ring buffer (oldest first)
+        w = np.roll(buf, -head)
+        self._s[:] = [np.dot(self._x**m, w) for m in range(self.nu + 1)]
+        st[_SINCE] = 0.0
+
+    def _finish(self, f: float) -> float | None:
+        """The kernel returned NaN: no estimate yet, a re-basing to do, the product left to
+        np.dot, or a true NaN (returned as is)."""
+        flag = self._st[_FLAG]
+        if flag == _OK:
+            return f
+        if flag == _NOT_READY:
+            return None
+        if flag == _REBASE:
+            self._rebase()
+        return float(np.dot(self._a, self._s))
 
     def update(self, z: float, u_prev: float | None = 0.0) -> float | None:
-        if self._count > 0:
-            self._int.advance(0.0 if u_prev is None else float(u_prev))
-        w_new = float(z) - self.alpha * self._int.p - self._w0
-        n = self.n
-        if self._count < n + 1:
-            self._buf[self._count] = w_new
-            self._count += 1
-            if self._count < n + 1:
-                return None
-            self._head = 0
-            self._rebase()
-        else:
-            w_old = self._buf[self._head]
-            self._buf[self._head] = w_new
-            self._head = (self._head + 1) % (n + 1)
-            s = self._s
-            xo, xn = self._x_old, self._x_new
-            # sums over the samples that stay, then shift their index by -1
-            t0 = s[0] - w_old
-            t1 = s[1] - xo * w_old
-            if self.nu == 1:
-                self._s = np.array([t0 + w_new, t1 - t0 + xn * w_new])
-            else:
-                t2 = s[2] - xo * xo * w_old
-                self._s = np.array(
-                    [t0 + w_new, t1 - t0 + xn * w_new, t2 - 2.0 * t1 + t0 + xn * xn * w_new]
-                )
-            self._since_rebase += 1
-            if self._since_rebase >= self.rebase_every:
-                self._rebase()
-        f = float(np.dot(self._a, self._s))
+        f = _update_kernel(self._st, float(z), 0.0 if u_prev is None else float(u_prev))
+        if f != f:
+            f = self._finish(f)
         self.last = f
         return f
 
     @property
     def ready(self) -> bool:
-        return self._count >= self.n + 1
+        return self._st[_COUNT] >= self.n + 1
 
     @property
     def lag(self) -> float:

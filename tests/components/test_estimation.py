@@ -208,3 +208,119 @@ def test_window_too_short_is_an_error():
     with pytest.raises(ValueError):
         RecursiveFEstimator(2, TS, 0.005, 1.0)
     assert window_samples(0.01, TS, 2) == 2
+
+
+# ----------------------------------------------------------------------------- compiled hot path
+
+class _NumpyReference:
+    """The NumPy formulation the compiled estimator reproduces bit for bit (the class before it)."""
+
+    def __init__(self, nu, ts, tau, alpha, rebase_every=64):
+        self.nu, self.ts, self.alpha = nu, ts, alpha
+        self.n = n = window_samples(tau, ts, nu)
+        self.every = rebase_every
+        self.x = np.arange(n + 1) - n / 2.0
+        c = estimator_weights(n, nu, ts)
+        self.a, *_ = np.linalg.lstsq(np.vander(self.x, nu + 1, increasing=True), c, rcond=None)
+        self.p = self.v = self.w0 = 0.0
+        self.buf, self.head, self.count = np.zeros(n + 1), 0, 0
+        self.s, self.since = np.zeros(nu + 1), 0
+
+    def _rebase(self):
+        n, ts = self.n, self.ts
+        ages = (n - np.arange(n + 1)) * ts
+        order = (self.head + np.arange(n + 1)) % (n + 1)
+        if self.nu == 1:
+            self.buf[order] += self.alpha * self.p
+            self.p = 0.0
+        else:
+            self.buf[order] += self.alpha * (self.p - self.v * ages)
+            self.p = self.v = 0.0
+        newest = self.buf[(self.head - 1) % (n + 1)]
+        self.buf -= newest
+        self.w0 += newest
+        w = np.roll(self.buf, -self.head)
+        self.s = np.array([np.dot(self.x**m, w) for m in range(self.nu + 1)])
+        self.since = 0
+
+    def update(self, z, u):
+        ts, n = self.ts, self.n
+        if self.count > 0:
+            if self.nu == 1:
+                self.p += ts * u
+            else:
+                self.p += ts * self.v + 0.5 * ts * ts * u
+                self.v += ts * u
+        w_new = z - self.alpha * self.p - self.w0
+        if self.count < n + 1:
+            self.buf[self.count] = w_new
+            self.count += 1
+            if self.count < n + 1:
+                return None
+            self.head = 0
+            self._rebase()
+        else:
+            w_old = self.buf[self.head]
+            self.buf[self.head] = w_new
+            self.head = (self.head + 1) % (n + 1)
+            s, xo, xn = self.s, -n / 2.0, n / 2.0
+            t0, t1 = s[0] - w_old, s[1] - xo * w_old
+            if self.nu == 1:
+                self.s = np.array([t0 + w_new, t1 - t0 + xn * w_new])
+            else:
+                t2 = s[2] - xo * xo * w_old
+                self.s = np.array([t0 + w_new, t1 - t0 + xn * w_new, t2 - 2.0 * t1 + t0 + xn * xn * w_new])
+            self.since += 1
+            if self.since >= self.every:
+                self._rebase()
+        return float(np.dot(self.a, self.s))
+
+
+def _bits(x):
+    return None if x is None else np.float64(x).tobytes()
+
+
+@pytest.mark.parametrize("nu,tau,every", [(1, 0.025, 64), (2, 0.015, 64), (1, 0.25, 7), (2, 0.1, 1),
+                                          (2, 0.05, 3), (2, 0.01, 2)])
+def test_recursive_is_bit_identical_to_the_numpy_formulation(nu, tau, every):
+    rng = np.random.default_rng(11)
+    n = 3000
+    t = np.arange(n) * TS
+    z = 40.0 + 3.0 * np.sin(0.4 * t) + rng.normal(0.0, 0.01, n)
+    u = np.cumsum(rng.normal(0.0, 0.1, n))
+    z[1700] = np.nan          # a NaN sample goes through both the same way
+    for alpha in (1.5, -1.95):
+        ref = _NumpyReference(nu, TS, tau, alpha, every)
+        est = RecursiveFEstimator(nu, TS, tau, alpha, every)
+        got = [est.update(float(z[k]), float(u[k - 1]) if k else None) for k in range(1500)]
+        want = [ref.update(float(z[k]), float(u[k - 1]) if k else 0.0) for k in range(1500)]
+        assert [_bits(g) for g in got] == [_bits(w) for w in want]
+        assert all(g is None or type(g) is float for g in got)
+        est.reset()
+        ref = _NumpyReference(nu, TS, tau, alpha, every)
+        got = [est.update(float(z[k]), float(u[k - 1]) if k else None) for k in range(n)]
+        want = [ref.update(float(z[k]), float(u[k - 1]) if k else 0.0) for k in range(n)]
+        assert [_bits(g) for g in got] == [_bits(w) for w in want]
+
+
+def test_fma_rounds_once():
+    from fractions import Fraction
+
+    from components.estimation import fma
+    rng = np.random.default_rng(4)
+    for a, b, c in rng.standard_normal((2000, 3)) * 10.0 ** rng.integers(-5, 6, (2000, 3)):
+        a, b, c = float(a), float(b), float(c)
+        assert fma(a, b, c) == float(Fraction(a) * Fraction(b) + Fraction(c))
+    x = 1.0 + 2.0**-30
+    assert fma(x, x, -(x * x)) == 2.0**-60   # the product's low part, lost without fusion
+
+
+def test_dot_mode_reproduces_np_dot():
+    from components.estimation import DOT_MODE, _dot_kernel
+    if DOT_MODE == 2:
+        pytest.skip("np.dot is neither a fused nor a plain sequential sum here: the kernel defers to it")
+    rng = np.random.default_rng(9)
+    for k in range(3000):
+        a = rng.standard_normal(2 + k % 2) * 10.0 ** rng.integers(-4, 5, 2 + k % 2)
+        s = rng.standard_normal(2 + k % 2) * 10.0 ** rng.integers(-4, 5, 2 + k % 2)
+        assert _dot_kernel(a, s, DOT_MODE) == float(np.dot(a, s))
