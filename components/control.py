@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import atan2, cos, sin
 
 import numpy as np
+from numba import njit
+
+from .estimation import _fma_intrinsic
 
 # ----------------------------------------------------------------------------- units
 
@@ -40,9 +44,13 @@ def saturate(u: float, lo: float, hi: float) -> float:
     return lo if u < lo else hi if u > hi else u
 
 
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    return (a + _PI) % _TWO_PI - _PI
 
 
 # ----------------------------------------------------------------------------- paper gains
@@ -124,14 +132,16 @@ class PID:
             self.deriv = (tf * self.deriv + self.kd * (e - self._e_prev)) / (tf + ts)
         self._e_prev = e
         u = self.kp * e + self.integral + self.deriv
-        u_sat = saturate(u, self.u_min, self.u_max)
+        lo, hi = self.u_min, self.u_max
+        u_sat = lo if u < lo else hi if u > hi else u   # saturate(u, lo, hi)
         self.u_unsat = u
         # integral update for the next step
         di = ts * self.ki * e
-        if self.antiwindup == "clamp":
-            if (u > self.u_max and di > 0.0) or (u < self.u_min and di < 0.0):
+        aw = self.antiwindup
+        if aw == "clamp":
+            if (u > hi and di > 0.0) or (u < lo and di < 0.0):
                 di = 0.0
-        elif self.antiwindup == "backcalc":
+        elif aw == "backcalc":
             di += ts * (u_sat - u) / self.tt
         self.integral += di
         return u_sat
@@ -148,6 +158,24 @@ class PathErrors:
     e_course: float  # [rad] course - psi_d
 
 
+def path_errors_tuple(x: float, y: float, yaw: float, vx: float, vy: float,
+                      x_d: float, y_d: float, psi_d: float, dpsi_d: float
+                      ) -> tuple[float, float, float, float, float]:
+    """:func:`path_errors` as a plain tuple (e_y, de_y, e_long, e_psi, e_course): the
+    controllers' per-step form (no dataclass to build)."""
+    s, c = sin(psi_d), cos(psi_d)
+    dx, dy = x - x_d, y - y_d
+    e_long = c * dx + s * dy
+    cy, sy = cos(yaw), sin(yaw)
+    # course = yaw + beta; both angles wrapped to [-pi, pi) as wrap_angle does
+    course = yaw + atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw
+    return (-s * dx + c * dy,
+            -s * (vx * cy - vy * sy) + c * (vx * sy + vy * cy) - dpsi_d * e_long,
+            e_long,
+            (yaw - psi_d + _PI) % _TWO_PI - _PI,
+            (course - psi_d + _PI) % _TWO_PI - _PI)
+
+
 def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
                 x_d: float, y_d: float, psi_d: float, dpsi_d: float) -> PathErrors:
     """Errors of the vehicle (X, Y, yaw, body velocities vx, vy) against the desired point.
@@ -156,17 +184,7 @@ def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
     de_y = -sin(psi_d) Xdot + cos(psi_d) Ydot - dpsi_d e_long: the desired point moves along
     psi_d, so its own velocity drops out; Xdot, Ydot from body velocities rotated by the yaw.
     """
-    s, c = math.sin(psi_d), math.cos(psi_d)
-    dx, dy = x - x_d, y - y_d
-    e_y = -s * dx + c * dy
-    e_long = c * dx + s * dy
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    xdot = vx * cy - vy * sy
-    ydot = vx * sy + vy * cy
-    de_y = -s * xdot + c * ydot - dpsi_d * e_long
-    course = yaw + math.atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw
-    return PathErrors(e_y=e_y, de_y=de_y, e_long=e_long, e_psi=wrap_angle(yaw - psi_d),
-                      e_course=wrap_angle(course - psi_d))
+    return PathErrors(*path_errors_tuple(x, y, yaw, vx, vy, x_d, y_d, psi_d, dpsi_d))
 
 
 def errors_of(state, ref) -> PathErrors:
@@ -233,6 +251,21 @@ def flat_outputs(vx: float, vy: float, r: float, p: BicycleParams = BicycleParam
     return vx, z2, dz2
 
 
+def _phi_delta_scalars(vx: float, vy: float, r: float, m: float, lf: float, lr: float, iz: float,
+                       cf: float, cr: float, a: float):
+    """(phi0, phi1, d00, d01, d10, d11) of :func:`flatness_phi_delta` as floats (same operations)."""
+    fyr = cr * (lr * r - vy) / vx
+    fx = r * vy
+    bx = (cf / m) * (vy + lf * r) / vx
+    fy = -r * vx + (-cf * (vy + lf * r) / vx + fyr) / m
+    fr = (-lf * cf * (vy + lf * r) / vx - lr * fyr) / iz
+    c_x = -m * lf * r - a * (lr * r - vy) / vx**2
+    c_y = -a / vx
+    c_r = a * lr / vx - m * lf * vx
+    return (fx, c_x * fx + c_y * fy + c_r * fr,
+            1.0, bx, c_x, c_x * bx + c_y * cf / m + c_r * lf * cf / iz)
+
+
 def flatness_phi_delta(vx: float, vy: float, r: float, p: BicycleParams = BicycleParams()):
     """Phi (2,) and Delta (2, 2) with [dz1; ddz2] = Phi + Delta [xi; delta], exact on the model.
 
@@ -247,18 +280,65 @@ def flatness_phi_delta(vx: float, vy: float, r: float, p: BicycleParams = Bicycl
         Phi = [fx, cX fx + cY fy + cR fr]
         Delta = [[1, bx], [cX, cX bx + cY C_f / m + cR L_f C_f / I_z]]
     """
-    m, lf, lr, iz, cf, cr, a = p.m, p.lf, p.lr, p.iz, p.cf, p.cr, p.a
-    fyr = cr * (lr * r - vy) / vx
-    fx = r * vy
-    bx = (cf / m) * (vy + lf * r) / vx
-    fy = -r * vx + (-cf * (vy + lf * r) / vx + fyr) / m
-    fr = (-lf * cf * (vy + lf * r) / vx - lr * fyr) / iz
-    c_x = -m * lf * r - a * (lr * r - vy) / vx**2
-    c_y = -a / vx
-    c_r = a * lr / vx - m * lf * vx
-    phi = np.array([fx, c_x * fx + c_y * fy + c_r * fr])
-    delta = np.array([[1.0, bx], [c_x, c_x * bx + c_y * cf / m + c_r * lf * cf / iz]])
-    return phi, delta
+    phi0, phi1, d00, d01, d10, d11 = _phi_delta_scalars(vx, vy, r, p.m, p.lf, p.lr, p.iz, p.cf,
+                                                        p.cr, p.a)
+    return np.array([phi0, phi1]), np.array([[d00, d01], [d10, d11]])
+
+
+# A 2x2 np.linalg.solve costs microseconds of NumPy overhead.  Its LAPACK (OpenBLAS dgesv:
+# getf2 + two trsv) does, for [[a00, a01], [a10, a11]] x = b: swap the rows when
+# |a10| > |a00|; l = a10 * (1 / a00); u11 = a11 - l a01; y1 = b1 - l b0 and
+# x0 = (b0 - a01 x1) / a00 with the product fused into the difference (axpy kernels: an FMA on
+# AVX2 / AVX-512 cores), x1 = y1 / u11.  _solve2_kernel does exactly that; whether it matches the
+# local np.linalg.solve bit for bit is checked at import on random systems (SOLVE2_EXACT), and
+# the kernel hands anything unusual (a pivot below the smallest normal, a singular or
+# non-finite system) back to np.linalg.solve, which then raises or returns as before.
+
+_SFMIN = 2.2250738585072014e-308  # smallest normal double (LAPACK's sfmin)
+
+
+@njit("UniTuple(float64, 2)(float64, float64, float64, float64, float64, float64)", cache=True)
+def _solve2_kernel(a00, a01, a10, a11, b0, b1):
+    if abs(a10) > abs(a00):
+        a00, a01, a10, a11 = a10, a11, a00, a01
+        b0, b1 = b1, b0
+    if not abs(a00) >= _SFMIN:
+        return np.nan, np.nan
+    l10 = a10 * (1.0 / a00)
+    u11 = a11 - l10 * a01
+    if u11 == 0.0:
+        return np.nan, np.nan
+    x1 = _fma_intrinsic(-l10, b0, b1) / u11
+    x0 = _fma_intrinsic(-a01, x1, b0) / a00
+    return x0, x1
+
+
+def _probe_solve2() -> bool:
+    rng = np.random.default_rng(20261212)
+    for k in range(400):
+        a = rng.standard_normal(4) * 10.0 ** rng.integers(-3, 4, 4)
+        if k % 4 == 0:
+            a[0] = 1.0     # the flatness Delta: [[1, bx], [cX, ..]], both pivot branches
+        b = rng.standard_normal(2) * 10.0 ** rng.integers(-3, 4, 2)
+        want = np.linalg.solve(a.reshape(2, 2), b)
+        got = _solve2_kernel(*a.tolist(), *b.tolist())
+        if (float(want[0]), float(want[1])) != got:
+            return False
+    return True
+
+
+#: True when :func:`solve2` reproduces the local np.linalg.solve on 2x2 systems (else it calls it).
+SOLVE2_EXACT = _probe_solve2()
+
+
+def solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float) -> tuple[float, float]:
+    """x of [[a00, a01], [a10, a11]] x = [b0, b1]: the floats np.linalg.solve gives, faster."""
+    if SOLVE2_EXACT:
+        x0, x1 = _solve2_kernel(a00, a01, a10, a11, b0, b1)
+        if x0 - x0 == 0.0 and x1 - x1 == 0.0:   # both finite
+            return x0, x1
+    x = np.linalg.solve(np.array([[a00, a01], [a10, a11]]), np.array([b0, b1]))
+    return float(x[0]), float(x[1])
 
 
 def flatness_det(vx: float, p: BicycleParams = BicycleParams()) -> float:
@@ -298,6 +378,30 @@ class FlatnessGains:
         return FlatnessGains(2 * p1, p1 * p1, 3 * p2, 3 * p2 * p2, p2**3)
 
 
+def flatness_constants(gains: FlatnessGains = FlatnessGains(), p: BicycleParams = BicycleParams()) -> tuple:
+    """The constants :func:`flatness_law` reads, computed once (a controller's setup)."""
+    return (p.m, p.lf, p.lr, p.iz, p.cf, p.cr, p.a, p.m * p.lf, p.m * p.r_wheel,
+            gains.k11, gains.k12, gains.k21, gains.k22, gains.k23)
+
+
+def flatness_law(k: tuple, vx: float, vy: float, r: float,
+                 z1_ref: float, dz1_ref: float, z2_ref: float, dz2_ref: float, ddz2_ref: float,
+                 int_e1: float, int_e2: float) -> tuple[float, float, float]:
+    """:func:`flatness_control` with the constants of :func:`flatness_constants`:
+    (T [N.m], delta [rad], z2 of :func:`flat_outputs`)."""
+    m, lf, lr, iz, cf, cr, a, mlf, mrw, k11, k12, k21, k22, k23 = k
+    # flat_outputs
+    z2 = mlf * vy - iz * r
+    dz2 = a * (lr * r - vy) / vx - mlf * vx * r
+    e1 = vx - z1_ref
+    e2 = z2 - z2_ref
+    v1 = dz1_ref - k11 * e1 - k12 * int_e1
+    v2 = ddz2_ref - k21 * (dz2 - dz2_ref) - k22 * e2 - k23 * int_e2
+    phi0, phi1, d00, d01, d10, d11 = _phi_delta_scalars(vx, vy, r, m, lf, lr, iz, cf, cr, a)
+    xi, delta = solve2(d00, d01, d10, d11, v1 - phi0, v2 - phi1)
+    return mrw * (xi + cf * delta * delta / m), delta, z2
+
+
 def flatness_control(vx: float, vy: float, r: float,
                      z1_ref: float, dz1_ref: float,
                      z2_ref: float, dz2_ref: float, ddz2_ref: float,
@@ -309,14 +413,8 @@ def flatness_control(vx: float, vy: float, r: float,
     v1 = dz1_ref - k11 e1 - k12 int e1;  v2 = ddz2_ref - k21 (dz2 - dz2_ref) - k22 e2 - k23 int e2
     (e = z - z_ref), [xi; delta] = Delta^-1 (v - Phi), T = m R (xi + C_f delta^2 / m).
     """
-    z1, z2, dz2 = flat_outputs(vx, vy, r, p)
-    e1 = z1 - z1_ref
-    e2 = z2 - z2_ref
-    v1 = dz1_ref - gains.k11 * e1 - gains.k12 * int_e1
-    v2 = ddz2_ref - gains.k21 * (dz2 - dz2_ref) - gains.k22 * e2 - gains.k23 * int_e2
-    phi, delta_m = flatness_phi_delta(vx, vy, r, p)
-    xi, delta = np.linalg.solve(delta_m, np.array([v1, v2]) - phi)
-    torque = p.m * p.r_wheel * (xi + p.cf * delta * delta / p.m)
+    torque, delta, _ = flatness_law(flatness_constants(gains, p), vx, vy, r, z1_ref, dz1_ref,
+                                    z2_ref, dz2_ref, ddz2_ref, int_e1, int_e2)
     return float(torque), float(delta)
 
 

@@ -348,3 +348,164 @@ def test_pid_and_flatness_baselines_stay_on_the_road(drive):
     # the paper's flat outputs alone (no position loop) drift away from the path
     ey_np, _ = _follow(FlatnessController, drive, {"position": {"kp": 0.0, "kd": 0.0}})
     assert ey_np.max() > 3 * ey_f.max()
+
+
+# ----------------------------------------------------------------------------- fast step forms, bit for bit
+
+def test_message_maker_and_field_reader_agree_with_the_message_api():
+    from components.controllers import Tracking
+    from components.estimator import field_reader, message_maker
+    for cls in (FEstimate, Tracking, Command, VehicleState, Reference):
+        vals = tuple({"float64": 0.25 * (i + 1) - 3.0, "int64": i, "bool": i % 2 == 0}[t]
+                     for i, t in enumerate(cls.field_types))
+        made = message_maker(cls)(*vals)
+        ref = cls(**dict(zip(cls.fields, vals)))
+        assert type(made) is cls and made == ref and made.to_bytes() == ref.to_bytes()
+        assert made.values() == cls.from_bytes(ref.to_bytes()).values()
+        names = cls.fields[1::3]
+        assert field_reader(cls, names)(ref) == tuple(getattr(ref, n) for n in names)
+    with pytest.raises(ValueError, match="field order"):
+        field_reader(VehicleState, ("vx", "x"))
+
+
+def _drive_inputs(n, seed):
+    """Measured states and references wandering around a curve, with jumps (saturation, rate
+    limits) and a stop (the flatness speed floor)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        s = 20.0 * k * TS
+        psi = 0.002 * s
+        jump = 3.0 if k % 97 == 50 else 0.0
+        vx = 20.0 + 2.0 * math.sin(0.01 * k) + rng.normal(0, 0.05) - (19.5 if 300 < k < 320 else 0.0)
+        m = VehicleState(x=s + rng.normal(0, 0.2), y=0.001 * s * s + rng.normal(0, 0.2) + jump,
+                         yaw=psi + rng.normal(0, 0.05), vx=vx, vy=rng.normal(0, 0.3),
+                         yaw_rate=rng.normal(0.04, 0.05), torque=rng.normal(0, 500.0),
+                         steer=rng.normal(0, 0.02))
+        d = Reference(x=s, y=0.001 * s * s, psi=psi, dpsi=0.04, v=20.0 + 2.0 * math.sin(0.01 * k + 0.1),
+                      dv_lead=rng.normal(0, 1.0), vy=rng.normal(0, 0.3), dvy=rng.normal(0, 0.5),
+                      ddvy=rng.normal(0, 2.0), r=rng.normal(0.04, 0.05), dr=rng.normal(0, 0.1),
+                      ddr=rng.normal(0, 0.5))
+        out.append((m, d))
+    return out
+
+
+class _RefTracker:
+    """The controllers' shared output path as it was written with the control-law functions."""
+
+    def __init__(self, lim):
+        self.lim, self.prev = lim, None
+
+    def out(self, u1, u2, err, m, d, **diag):
+        from components.control import saturate, to_command_units
+        from components.controllers import Tracking
+        lim = self.lim
+        t = saturate(u1, lim.torque_min, lim.torque_max)
+        s = saturate(u2, -lim.steer_max, lim.steer_max)
+        if self.prev is not None:
+            if lim.torque_rate_max > 0:
+                r = lim.torque_rate_max * TS
+                t = saturate(t, self.prev[0] - r, self.prev[0] + r)
+            if lim.steer_rate_max > 0:
+                r = lim.steer_rate_max * TS
+                s = saturate(s, self.prev[1] - r, self.prev[1] + r)
+        self.prev = (t, s)
+        torque, steer = to_command_units(t, s)
+        return {"command": Command(torque=torque, steer=steer),
+                "tracking": Tracking(e_y=err.e_y, de_y=err.de_y, e_long=err.e_long, e_psi=err.e_psi,
+                                     e_course=err.e_course, e_v=m.vx - d.v, u1=u1, u2=u2,
+                                     saturated=(t != u1 or s != u2), **diag)}
+
+
+def _same(out, ref):
+    assert {k: (v.to_bytes() if v is not None else None) for k, v in out.items()} == \
+        {k: (v.to_bytes() if v is not None else None) for k, v in ref.items()}
+
+
+@pytest.mark.parametrize("params", [{}, {"lateral": {"alpha": 1.0}, "limits": {"steer_rate_max": 0.0}}])
+def test_estimator_and_mfc_steps_are_the_control_laws_bit_for_bit(params):
+    from collections import deque
+
+    from components.control import errors_of, from_command_units, ip_control
+    from components.estimation import RecursiveFEstimator
+    alpha2 = params.get("lateral", {}).get("alpha", 1.95)
+    est_p = {"alpha_lat": alpha2, "input_delay_long": 1, "input_delay_lat": 2}
+    he = Harness(AlgebraicEstimator, params=est_p)
+    hc = Harness(ModelFreeController, params=params)
+    lo, la = hc.component.params.longitudinal, hc.component.params.lateral
+    e1, e2 = RecursiveFEstimator(1, TS, 0.025, 1.5), RecursiveFEstimator(2, TS, 0.015, alpha2)
+    q1, q2 = deque([0.0], maxlen=2), deque([0.0, 0.0], maxlen=3)
+    tracker, cmd_prev, cmd_ref = _RefTracker(hc.component.params.limits), None, None
+    for m, d in _drive_inputs(1500, 1):
+        fe = he.step(measured=m, desired=d, command=cmd_prev)["f"]
+        out = hc.step(measured=m, desired=d, f=fe)
+        # the estimator as written with errors_of and the recursive estimator's update
+        u = from_command_units(cmd_ref.torque, cmd_ref.steer) if cmd_ref is not None else (0.0, 0.0)
+        q1.append(u[0])
+        q2.append(u[1])
+        z2 = errors_of(m, d).e_y
+        f1, f2 = e1.update(m.vx, q1[0]), e2.update(z2, q2[0])
+        fe_ref = FEstimate(f1=0.0 if f1 is None else f1, f2=0.0 if f2 is None else f2, z1=m.vx, z2=z2,
+                           u1=q1[0], u2=q2[0], alpha1=1.5, alpha2=alpha2,
+                           valid1=f1 is not None, valid2=f2 is not None)
+        assert fe.to_bytes() == fe_ref.to_bytes()
+        g1 = fe_ref.f1 if fe_ref.valid1 else 0.0
+        g2 = fe_ref.f2 if fe_ref.valid2 else 0.0
+        err = errors_of(m, d)
+        ref = tracker.out(ip_control(g1, d.dv_lead, m.vx - d.v, lo.alpha, lo.kp),
+                          ipd_control(g2, 0.0, err.e_y, err.de_y, la.alpha, la.kp, la.kd),
+                          err, m, d, f1=g1, f2=g2)
+        _same(out, ref)
+        cmd_prev, cmd_ref = out["command"], ref["command"]
+
+
+@pytest.mark.parametrize("params", [{}, {"lateral": {"derivative": "kinematic", "antiwindup": "backcalc"},
+                                         "longitudinal": {"antiwindup": "none"}}])
+def test_pid_controller_step_is_the_control_law_bit_for_bit(params):
+    from components.control import PID, errors_of
+    h = Harness(PIDController, params=params)
+    p = h.component.params
+    lo, la, lim = p.longitudinal, p.lateral, p.limits
+    pv = PID(lo.kp, lo.ki, lo.kd, TS, tf=lo.tf, u_min=lim.torque_min, u_max=lim.torque_max,
+             antiwindup=lo.antiwindup)
+    py = PID(la.kp, la.ki, la.kd, TS, tf=la.tf, u_min=-lim.steer_max, u_max=lim.steer_max,
+             antiwindup=la.antiwindup)
+    tracker = _RefTracker(lim)
+    for m, d in _drive_inputs(1500, 2):
+        out = h.step(measured=m, desired=d)
+        err = errors_of(m, d)
+        pv.step(d.v - m.vx)
+        py.step(-err.e_y, -err.de_y if la.derivative == "kinematic" else None)
+        _same(out, tracker.out(pv.u_unsat, py.u_unsat, err, m, d))
+
+
+@pytest.mark.parametrize("params", [{}, {"position": {"kp": 0.0, "kd": 0.0}, "v_min": 5.0,
+                                         "limits": {"torque_rate_max": 0.0}}])
+def test_flatness_controller_step_is_the_control_law_bit_for_bit(params):
+    from components.control import DEG_PER_RAD, NM_PER_KNM, errors_of, flat_outputs, flatness_control
+    h = Harness(FlatnessController, params=params)
+    c = h.component
+    p, bp, gains = c.params, c.bp, c.gains
+    tracker, i1, i2 = _RefTracker(p.limits), 0.0, 0.0
+    for m, d in _drive_inputs(1500, 3):
+        out = h.step(measured=m, desired=d)
+        vx = max(m.vx, p.v_min)
+        err = errors_of(m, d)
+        z2_ref = bp.m * bp.lf * d.vy - bp.iz * d.r
+        dz2_ref = bp.m * bp.lf * d.dvy - bp.iz * d.dr
+        ddz2_ref = bp.m * bp.lf * d.ddvy - bp.iz * d.ddr
+        pos = p.position
+        if pos.kp or pos.kd:
+            g = bp.m * bp.lf * (bp.lr - bp.m * bp.lf * vx * vx / (bp.wheelbase * bp.cr)) - bp.iz
+            z2_ref += -g * (pos.kp * err.e_y + pos.kd * err.de_y) / vx
+            dz2_ref += -g * pos.kp * err.de_y / vx
+        torque, delta = flatness_control(vx, m.vy, m.yaw_rate, d.v, d.dv_lead, z2_ref, dz2_ref,
+                                         ddz2_ref, i1, i2, gains, bp)
+        _, z2, _ = flat_outputs(vx, m.vy, m.yaw_rate, bp)
+        e1, e2 = m.vx - d.v, z2 - z2_ref
+        u1, u2 = torque / NM_PER_KNM, delta * DEG_PER_RAD
+        lim = p.limits
+        if lim.torque_min <= u1 <= lim.torque_max and abs(u2) <= lim.steer_max:
+            i1 += TS * e1
+            i2 += TS * e2
+        _same(out, tracker.out(u1, u2, err, m, d, e_z2=e2))
