@@ -140,14 +140,17 @@ class _Tracker(Component):
 
     _prev_cmd: tuple[float, float] | None = None   # last (torque [kN.m], steer [deg]) sent
 
-    def reset(self) -> None:
-        self._prev_cmd = None
+    def setup(self) -> None:
+        """Constants derived from the params (so ``on_params``, which calls setup, re-derives them)."""
         lim = self.params.limits
         ts = self.period_ns * 1e-9
         # range and rate limits in controller units; a rate of 0 is no limit (None)
         self._lim = (lim.torque_min, lim.torque_max, -lim.steer_max, lim.steer_max,
                      lim.torque_rate_max * ts if lim.torque_rate_max > 0 else None,
                      lim.steer_rate_max * ts if lim.steer_rate_max > 0 else None)
+
+    def reset(self) -> None:
+        self._prev_cmd = None
 
     def _limited(self, u1: float, u2: float) -> tuple[float, float]:
         """Range, then rate limits (from the previous command) in controller units."""
@@ -197,8 +200,8 @@ class ModelFreeController(_Tracker):
 
     f = Input(FEstimate, doc="F1, F2 from the algebraic estimator (no delay)")
 
-    def reset(self) -> None:
-        super().reset()
+    def setup(self) -> None:
+        super().setup()
         lo, la = self.params.longitudinal, self.params.lateral
         self._gains = (lo.alpha, lo.kp, la.alpha, la.kp, la.kd)
 
@@ -287,7 +290,10 @@ class PIDController(_Tracker):
                          u_max=lim.torque_max, antiwindup=lo.antiwindup)
         self.pid_y = PID(la.kp, la.ki, la.kd, ts, tf=la.tf, u_min=-lim.steer_max,
                          u_max=lim.steer_max, antiwindup=la.antiwindup)
-        self._kinematic = la.derivative == "kinematic"
+
+    def setup(self) -> None:
+        super().setup()
+        self._kinematic = self.params.lateral.derivative == "kinematic"
 
     def step(self, now, inputs):
         ms, ds = inputs.measured, inputs.desired
@@ -386,6 +392,7 @@ class FlatnessController(_Tracker):
         v_min: float = 1.0  # [m/s] speed floor in the model's divisions
 
     def setup(self) -> None:
+        super().setup()
         p = self.params
         v = p.vehicle
         self.bp = BicycleParams(m=v.m, lf=v.lf, lr=v.lr, iz=v.iz, cf=v.cf, cr=v.cr,

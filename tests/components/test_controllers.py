@@ -23,6 +23,7 @@ from components.control import (
 )
 from components.controllers import (
     FlatnessController,
+    MFCLongitudinal,
     ModelFreeController,
     PIDController,
 )
@@ -509,3 +510,24 @@ def test_flatness_controller_step_is_the_control_law_bit_for_bit(params):
             i1 += TS * e1
             i2 += TS * e2
         _same(out, tracker.out(u1, u2, err, m, d, e_z2=e2))
+
+
+def test_param_changes_reach_the_constants_derived_at_setup():
+    """What an event does (params replaced, then on_params): the per-step constants follow."""
+    import dataclasses
+    h = Harness(ModelFreeController, params={"limits": {"torque_rate_max": 0.0}})
+    c = h.component
+    m, d = VehicleState(vx=19.0), Reference(v=20.0)
+    h.step(measured=m, desired=d, f=fest())
+    old = c.params
+    c.params = dataclasses.replace(old, longitudinal=MFCLongitudinal(kp=1.0),
+                                   limits=dataclasses.replace(old.limits, torque_max=0.3))
+    c.on_params(old)
+    out = h.step(measured=m, desired=d, f=fest())
+    assert out["tracking"].u1 == -(0.0 - 0.0 + 1.0 * (19.0 - 20.0)) / 1.5
+    assert out["command"].torque == 300.0 and out["tracking"].saturated
+    h = Harness(PIDController)
+    old = h.component.params
+    h.component.params = dataclasses.replace(old, lateral=dataclasses.replace(old.lateral, derivative="kinematic"))
+    h.component.on_params(old)
+    assert h.component._kinematic
