@@ -19,6 +19,7 @@ Speed (preview of the profile, acceleration feed-forward, drag and rolling resis
 from __future__ import annotations
 
 import math
+import pathlib
 from dataclasses import dataclass
 from typing import Literal
 
@@ -49,6 +50,7 @@ class ReferenceDriver(Component):
     @dataclass(frozen=True)
     class Params:
         variant: Literal["normal", "hard"] = "normal"  # track speed profile (0.45 g / 0.8 g)
+        track: pathlib.Path | None = None  # a track file (components.track.load_track) instead
         lookahead_min: float = 6.0  # [m]
         lookahead_time: float = 0.5  # [s]
         preview_time: float = 0.3  # [s] speed-profile preview
@@ -73,7 +75,11 @@ class ReferenceDriver(Component):
     command = Output(Command)
 
     def setup(self) -> None:
-        self.track = test_track(self.params.variant)
+        if self.params.track is not None:
+            from .track import load_track
+            self.track = load_track(self.params.track)
+        else:
+            self.track = test_track(self.params.variant)
         self.ts = self.period_ns * 1e-9
 
     def reset(self) -> None:

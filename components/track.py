@@ -25,7 +25,7 @@ import numpy as np
 G = 9.81  # [m/s^2]
 
 __all__ = ["Segment", "straight", "arc", "clothoid", "corner", "Track", "speed_profile",
-           "test_track", "G"]
+           "test_track", "G", "Beacon", "load_track", "zone_limits"]
 
 
 @dataclass(frozen=True)
@@ -201,16 +201,26 @@ class Track:
         return float(s_guess + (idx[j] - i0) * self.ds + (i0 * self.ds - self._wrap(s_guess)))
 
 
+def zone_limits(s: np.ndarray, zones) -> np.ndarray:
+    """Speed cap [m/s] on the arc lengths ``s`` from ``zones`` = [(s_start, s_end, v), ...]."""
+    cap = np.full(np.shape(s), np.inf)
+    for a, b, v in zones:
+        cap[(s >= a) & (s <= b)] = np.minimum(cap[(s >= a) & (s <= b)], v)
+    return cap
+
+
 def speed_profile(track: Track, ay_max: float, ax_accel: float, ax_brake: float,
-                  v_max: float, v_min: float = 0.0) -> np.ndarray:
+                  v_max: float, v_min: float = 0.0, zones=()) -> np.ndarray:
     """Friction-ellipse speed profile [m/s] on the track grid (stored in ``track.v``, returned).
 
-    ay_max: lateral limit [m/s^2]; ax_accel / ax_brake: longitudinal limits [m/s^2] (positive).
+    ay_max: lateral limit [m/s^2]; ax_accel / ax_brake: longitudinal limits [m/s^2] (positive);
+    zones: speed-limit zones [(s_start, s_end, v [m/s]), ...] (the road-side beacons' limits).
     """
     kappa = np.abs(track.kappa)
     with np.errstate(divide="ignore"):
         v_lim = np.minimum(v_max, np.sqrt(ay_max / np.maximum(kappa, 1e-12)))
     v_lim = np.maximum(v_lim, v_min)
+    v_lim = np.minimum(v_lim, zone_limits(track.s, zones))
     laps = 3 if track.closed else 1
     n = len(v_lim) - 1
     vl = np.concatenate([v_lim[:-1]] * laps + [v_lim[-1:]]) if track.closed else v_lim.copy()
@@ -307,3 +317,133 @@ def test_track(variant: str = "normal", ds: float = 0.1) -> Track:
 
 
 test_track.__test__ = False  # not a pytest test
+
+
+# ----------------------------------------------------------------------------- tracks from files
+
+@dataclass(frozen=True)
+class Beacon:
+    """A road-side speed-limit beacon (pro-SiVIC): at arc length ``s``, ``side`` metres left of the
+    centre line, heard within ``range`` metres; announces ``limit`` [m/s] over ``zone``."""
+
+    name: str
+    s: float          # [m]
+    x: float          # [m] its position
+    y: float          # [m]
+    range: float      # [m]
+    start: float      # [m] the zone it announces, arc lengths
+    end: float        # [m]
+    limit: float      # [m/s]
+
+
+_TRACK_KEYS = {"name", "closed", "start", "segments", "profile", "beacons"}
+_PROFILE_KEYS = {"ay_max", "ax_accel", "ax_brake", "v_max", "v_min"}
+_BEACON_KEYS = {"name", "s", "side", "range", "zone", "limit"}
+
+
+def load_track(path, ds: float = 0.1) -> Track:
+    """A track from a YAML file (``data/satory_routiere.yaml`` shows the format).
+
+    The returned :class:`Track` also has ``name``, ``beacons`` (a list of :class:`Beacon`),
+    ``profile`` (the reference driver's limits, a dict for :func:`speed_profile`) and its speed
+    profile computed with the beacons' zones.  A bad file raises ValueError naming the file and key.
+    """
+    import pathlib
+
+    import yaml
+
+    p = pathlib.Path(path)
+
+    def bad(key: str, msg: str) -> ValueError:
+        return ValueError(f"{p}: {key}: {msg}")
+
+    try:
+        data = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot read track: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{p}: invalid YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{p}: a track file is a mapping with name, segments, profile")
+    for k in data:
+        if k not in _TRACK_KEYS:
+            raise bad(k, f"unknown key (known: {', '.join(sorted(_TRACK_KEYS))})")
+
+    def num(v, key, positive=False):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise bad(key, f"expected a number, got {v!r}")
+        if positive and v <= 0:
+            raise bad(key, f"must be positive, got {v!r}")
+        return float(v)
+
+    segs: list[Segment] = []
+    raw = data.get("segments")
+    if not isinstance(raw, list) or not raw:
+        raise bad("segments", "expected a list of {straight: L}, {corner: {radius, angle, clothoid}}, "
+                  "{arc: {radius, length}} or {clothoid: {length, k0, k1}}")
+    for i, item in enumerate(raw):
+        key = f"segments[{i}]"
+        if not isinstance(item, dict) or len(item) != 1:
+            raise bad(key, "expected one of straight, corner, arc, clothoid")
+        kind, v = next(iter(item.items()))
+        try:
+            if kind == "straight":
+                segs.append(straight(num(v, key + ".straight", positive=True)))
+            elif kind == "corner":
+                segs += corner(num(v["radius"], key + ".radius", True), num(v["angle"], key + ".angle"),
+                               num(v["clothoid"], key + ".clothoid", True))
+            elif kind == "arc":
+                segs.append(arc(num(v["length"], key + ".length", True), num(v["radius"], key + ".radius")))
+            elif kind == "clothoid":
+                segs.append(clothoid(num(v["length"], key + ".length", True), num(v["k0"], key + ".k0"),
+                                     num(v["k1"], key + ".k1")))
+            else:
+                raise bad(key, f"unknown segment {kind!r} (known: arc, clothoid, corner, straight)")
+        except (KeyError, TypeError) as exc:
+            raise bad(f"{key}.{kind}", f"missing or bad field {exc}") from None
+        except ValueError as exc:
+            if str(exc).startswith(str(p)):
+                raise
+            raise bad(key, str(exc)) from None
+    start = data.get("start") or {}
+    closed = data.get("closed", True)
+    if not isinstance(closed, bool):
+        raise bad("closed", f"expected true or false, got {closed!r}")
+    tr = Track(segs, ds=ds, x0=num(start.get("x", 0.0), "start.x"), y0=num(start.get("y", 0.0), "start.y"),
+               psi0=math.radians(num(start.get("heading", 0.0), "start.heading")), closed=closed)
+    prof = data.get("profile")
+    if not isinstance(prof, dict):
+        raise bad("profile", "expected {ay_max, ax_accel, ax_brake, v_max, v_min}")
+    for k in prof:
+        if k not in _PROFILE_KEYS:
+            raise bad(f"profile.{k}", f"unknown key (known: {', '.join(sorted(_PROFILE_KEYS))})")
+    profile = {k: num(prof[k], f"profile.{k}", positive=k != "v_min") for k in _PROFILE_KEYS if k in prof}
+    for k in ("ay_max", "ax_accel", "ax_brake", "v_max"):
+        if k not in profile:
+            raise bad("profile", f"missing {k}")
+    beacons = []
+    for i, b in enumerate(data.get("beacons") or []):
+        key = f"beacons[{i}]"
+        if not isinstance(b, dict):
+            raise bad(key, "expected {name, s, side, range, zone: [start, end], limit}")
+        for k in b:
+            if k not in _BEACON_KEYS:
+                raise bad(f"{key}.{k}", f"unknown key (known: {', '.join(sorted(_BEACON_KEYS))})")
+        zone = b.get("zone")
+        if not (isinstance(zone, list) and len(zone) == 2):
+            raise bad(f"{key}.zone", f"expected [start, end] arc lengths, got {zone!r}")
+        z0, z1 = num(zone[0], f"{key}.zone"), num(zone[1], f"{key}.zone")
+        if not 0.0 <= z0 < z1 <= tr.length:
+            raise bad(f"{key}.zone", f"expected 0 <= start < end <= {tr.length:.1f}, got {zone!r}")
+        s_b = num(b.get("s"), f"{key}.s")
+        side = num(b.get("side", 0.0), f"{key}.side")
+        psi = float(tr.psi_at(s_b))
+        beacons.append(Beacon(str(b.get("name", f"b{i}")), s_b,
+                              float(tr.X(s_b)) - side * math.sin(psi), float(tr.Y(s_b)) + side * math.cos(psi),
+                              num(b.get("range"), f"{key}.range", True), z0, z1,
+                              num(b.get("limit"), f"{key}.limit", True) / 3.6))
+    tr.name = str(data.get("name", p.stem))
+    tr.beacons = beacons
+    tr.profile = profile
+    speed_profile(tr, **profile, zones=[(b.start, b.end, b.limit) for b in beacons])
+    return tr

@@ -64,6 +64,10 @@ class Vehicle10DoF(Component):
             if self.vehicle.mu != vm.VehicleParams.mu:
                 raise ValueError("set the road friction with `mu`, not `vehicle.mu`")
 
+    #: an ``events:`` entry may change the road friction and the car (mass, tires, ...) mid-run:
+    #: ``setup`` only derives the parameter vector, so the default ``on_params`` keeps the state
+    tunable = frozenset({"mu", "vehicle"})
+
     command = Input(Command, doc="torque [N.m] and road-wheel steer [rad], usually over a delay-1 edge")
     state = Output(VehicleState, doc="ground truth at the tick's time")
 

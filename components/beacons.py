@@ -1,0 +1,72 @@
+"""pro-SiVIC's road-side beacons: positions along the track that broadcast a speed limit to a
+vehicle in range.
+
+    beacons:
+      type: components.beacons:Beacons
+      params: {track: ../data/satory_routiere.yaml}
+      inputs: {state: observer/state}
+
+The beacons are the track file's ``beacons:`` list (see ``data/satory_routiere.yaml``).  Each tick
+the component looks at the vehicle's position; when it is within a beacon's range (Euclidean
+distance to the beacon, which stands beside the road) it publishes what that beacon says: the
+speed limit and the zone of the track it applies to.  Within range of several beacons, the
+nearest speaks.  Out of range, nothing is published (a real receiver hears nothing).
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import dataclass
+
+from dataflow import Component, Input, Message, Output
+
+from .msgs import VehicleState
+
+__all__ = ["SpeedLimit", "Beacons"]
+
+
+class SpeedLimit(Message):
+    """What a road-side beacon broadcasts."""
+
+    beacon: int = 0        # index in the track file's beacons: list
+    limit: float = 0.0     # [m/s] the speed limit
+    start: float = 0.0     # [m] the zone it applies to: arc lengths along the track
+    end: float = 0.0       # [m]
+    distance: float = 0.0  # [m] from the vehicle to the beacon when heard
+
+
+class Beacons(Component):
+    """The track's speed-limit beacons (see the module docstring)."""
+
+    @dataclass(frozen=True)
+    class Params:
+        track: pathlib.Path           # the track file that lists the beacons
+        range_scale: float = 1.0      # [-] multiplies every beacon's range (a weaker receiver: < 1)
+
+        def __post_init__(self):
+            if self.range_scale <= 0.0:
+                raise ValueError(f"range_scale must be positive, got {self.range_scale}")
+
+    state = Input(VehicleState, doc="where the vehicle is (the observer's x, y)")
+    limit = Output(SpeedLimit)
+
+    def setup(self) -> None:
+        from .track import load_track
+        self.beacons = load_track(self.params.track, ds=1.0).beacons
+        if not self.beacons:
+            raise ValueError(f"{self.name}: the track {self.params.track} has no beacons")
+
+    def step(self, now, inputs):
+        if inputs.state is None:
+            return None
+        m = inputs.state.value
+        best = None
+        for i, b in enumerate(self.beacons):
+            d = math.hypot(m.x - b.x, m.y - b.y)
+            if d <= b.range * self.params.range_scale and (best is None or d < best[0]):
+                best = (d, i, b)
+        if best is None:
+            return None
+        d, i, b = best
+        return {"limit": SpeedLimit(beacon=i, limit=b.limit, start=b.start, end=b.end, distance=d)}
