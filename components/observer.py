@@ -5,18 +5,30 @@
       params: {noise: {position: 0.01, rate: 0.001}, bias: {angle: 0.002}, dropout: 0.01, latency: 2}
       inputs: {truth: vehicle/state}
 
+Sensor faults (issue 6): ``drift`` (a bias that grows by ``drift`` per second), ``frozen`` (the
+sensor keeps sending its last value), dropouts in bursts of ``dropout_ticks``, and ``latency``.
+All are tunable, so a graph's ``events:`` section switches a fault on and off mid-run::
+
+    events:
+      - {name: freeze, at: 60s, set: {observer.frozen: true}}
+      - {name: thaw, at: 61s, set: {observer.frozen: false}}
+
 Everything is off by default, and then the observer is the identity: it republishes the truth
 sample it holds, bit for bit, stamped with the truth's time.  Otherwise, each tick:
 
 1. the held truth sample is measured: for each group of :data:`components.msgs.NOISE_GROUPS`
    (position [m], angle [rad], speed [m/s], rate [rad/s], accel [m/s^2]) every field of the
-   group gets ``bias + std * N(0, 1)``, independent per field and per tick (derived fields such as
-   ``speed`` or ``course`` are not recomputed from noisy parts); forces, slips, actuator values
-   and mu pass untouched;
+   group gets ``bias + drift_integral + std * N(0, 1)``, independent per field and per tick
+   (derived fields such as ``speed`` or ``course`` are not recomputed from noisy parts); forces,
+   slips, actuator values and mu pass untouched.  ``drift_integral`` is 0 at the start and grows
+   by ``drift * period`` after every step;
 2. the measurement joins a delay line of ``latency`` ticks: what is published at tick k is the
    measurement taken at tick k - latency, as ``Sample(t = its truth time, ...)`` (nothing during
    the first ``latency`` ticks);
-3. a published sample is dropped (nothing this tick) with probability ``dropout``.
+3. while ``frozen``, the published value is the last one published before the freeze (a stuck
+   sensor: fresh time stamps, stale values; nothing if nothing was published yet);
+4. a dropout starts with probability ``dropout`` on a tick not already in one, and lasts
+   ``dropout_ticks`` ticks (nothing published).
 
 The observer measures whatever truth it holds each tick it runs: if the plant publishes less
 often than the observer steps, a held truth sample is measured again (fresh noise, same ``t``).
@@ -68,8 +80,11 @@ class Observer(Component):
     class Params:
         noise: Groups = field(default_factory=Groups)   # Gaussian noise std per group
         bias: Groups = field(default_factory=Groups)    # constant bias per group
-        dropout: float = 0.0     # [-] probability that a tick's sample is not published
+        drift: Groups = field(default_factory=Groups)   # bias growth per group, per second
+        dropout: float = 0.0     # [-] probability that a dropout starts on a tick
+        dropout_ticks: int = 1   # [ticks] how long a dropout lasts
         latency: int = 0         # [ticks] publish the measurement of this many ticks ago
+        frozen: bool = False     # the sensor repeats its last published value
         seed: int = 0            # combined with the runtime's seed for this component
 
         def __post_init__(self) -> None:
@@ -80,26 +95,33 @@ class Observer(Component):
                 raise ValueError(f"dropout must be in [0, 1], got {self.dropout}")
             if self.latency < 0:
                 raise ValueError(f"latency must be >= 0, got {self.latency}")
+            if self.dropout_ticks < 1:
+                raise ValueError(f"dropout_ticks must be >= 1, got {self.dropout_ticks}")
             if self.seed < 0:
                 raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+    tunable = frozenset({"noise", "bias", "drift", "dropout", "dropout_ticks", "latency", "frozen"})
 
     truth = Input(VehicleState, doc="the plant's ground truth")
     state = Output(VehicleState, doc="the measured state, stamped with the truth's time")
 
     def setup(self) -> None:
         pr = self.params
-        idx, std, bias = [], [], []
+        # noise is drawn for the fields of the groups with a std or a bias (one draw per field)
+        idx, std = [], []
+        self._bias = np.zeros(len(_INDEX))
+        self._drift = np.zeros(len(_INDEX))
+        dt = self.period_ns * 1e-9
         for group, names in NOISE_GROUPS.items():
-            s, b = getattr(pr.noise, group), getattr(pr.bias, group)
-            if s == 0.0 and b == 0.0:
-                continue
+            sd, b, d = getattr(pr.noise, group), getattr(pr.bias, group), getattr(pr.drift, group)
             for n in names:
-                idx.append(_INDEX[n])
-                std.append(s)
-                bias.append(b)
+                if sd != 0.0 or b != 0.0:
+                    idx.append(_INDEX[n])
+                    std.append(sd)
+                self._bias[_INDEX[n]] = b
+                self._drift[_INDEX[n]] = d * dt
         self._idx = np.array(idx, dtype=np.intp)
         self._std = np.array(std)
-        self._bias = np.array(bias)
         self._noisy = bool(idx)
 
     def reset(self) -> None:
@@ -108,25 +130,50 @@ class Observer(Component):
         self._noise_rng = np.random.Generator(np.random.PCG64(noise_seq))
         self._drop_rng = np.random.Generator(np.random.PCG64(drop_seq))
         self._line: deque = deque()
+        self._drifted = np.zeros(len(_INDEX))
+        self._drifting = False
+        self._last = None        # the last published value (what a frozen sensor repeats)
+        self._drop_left = 0
 
+    def on_params(self, old) -> None:
+        self.setup()             # the arrays of the groups; the drift so far, the delay line and
+        # the random streams carry on
     def _measure(self, value: VehicleState) -> VehicleState:
-        if not self._noisy:
+        if not (self._noisy or self._drifting):
             return value
         v = np.frombuffer(value.to_bytes(), dtype="<f8", offset=4).copy()
-        v[self._idx] += self._bias + self._std * self._noise_rng.standard_normal(self._idx.size)
+        if self._noisy:   # (bias + noise) in one sum, as before drift existed: same bits
+            v[self._idx] += self._bias[self._idx] + self._std * self._noise_rng.standard_normal(self._idx.size)
+        if self._drifting:
+            v += self._drifted
         return VehicleState.from_bytes(_HEADER + v.tobytes())
 
     def step(self, now, inputs):
         s = inputs.truth
         pr = self.params
         measured = None if s is None else (s.t, self._measure(s.value))
-        if pr.latency:
+        if self._drift.any():
+            self._drifted += self._drift
+            self._drifting = True
+        if pr.latency or self._line:
             self._line.append(measured)
             if len(self._line) <= pr.latency:
                 return None
+            while len(self._line) > pr.latency + 1:   # the latency was lowered mid-run
+                self._line.popleft()
             measured = self._line.popleft()
         if measured is None:
             return None
-        if pr.dropout > 0.0 and self._drop_rng.random() < pr.dropout:
+        if self._drop_left > 0:
+            self._drop_left -= 1
             return None
-        return {"state": Sample(measured[0], 0, measured[1])}
+        if pr.dropout > 0.0 and self._drop_rng.random() < pr.dropout:
+            self._drop_left = pr.dropout_ticks - 1
+            return None
+        t, value = measured
+        if pr.frozen:
+            if self._last is None:
+                return None
+            value = self._last
+        self._last = value
+        return {"state": Sample(t, 0, value)}

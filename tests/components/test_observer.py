@@ -127,3 +127,82 @@ def test_params_are_checked():
                 {"noise": {"pos": 0.1}}, {"seed": -3}, {"latency": 1.0}):
         with pytest.raises(ParamError):
             Harness(Observer, params=bad)
+
+
+# ----- sensor faults (issue 6): drift, frozen, dropout bursts; each also switched by an event
+
+def test_drift_grows_linearly_per_second_from_zero(truth):
+    out = run(truth, {"drift": {"position": 0.5, "angle": 0.01}})   # 0.5 m/s, 0.01 rad/s
+    dt = PERIOD_NS * 1e-9
+    for k in (0, 1, 100, 299):
+        assert out[k].value.x - truth[k].x == pytest.approx(0.5 * dt * k, abs=1e-9)
+        assert out[k].value.yaw - truth[k].yaw == pytest.approx(0.01 * dt * k, abs=1e-12)
+        assert out[k].value.vx == truth[k].vx            # other groups untouched
+
+
+def test_frozen_repeats_the_last_value_with_fresh_time_stamps(truth):
+    h = Harness(Observer)
+    pub = [h.step_samples(truth=m)["state"] for m in truth[:50]]
+    h.component.params = Observer.Params(frozen=True)
+    old = Observer.Params()
+    h.component.on_params(old)
+    frozen = [h.step_samples(truth=m)["state"] for m in truth[50:80]]
+    assert all(s.value.to_bytes() == pub[-1].value.to_bytes() for s in frozen)
+    assert [s.t for s in frozen] == [h_t for h_t in range(50 * PERIOD_NS, 80 * PERIOD_NS, PERIOD_NS)]
+    h.component.params, was = Observer.Params(), h.component.params
+    h.component.on_params(was)
+    thawed = h.step_samples(truth=truth[80])["state"]
+    assert thawed.value.to_bytes() == truth[80].to_bytes()
+
+
+def test_frozen_before_any_value_publishes_nothing(truth):
+    out = run(truth[:5], {"frozen": True})
+    assert out == [None] * 5
+
+
+def test_dropouts_come_in_bursts_of_n_ticks(truth):
+    out = run(truth, {"dropout": 0.02, "dropout_ticks": 7, "seed": 3})
+    gaps, n = [], 0
+    for s in out:
+        if s is None:
+            n += 1
+        elif n:
+            gaps.append(n)
+            n = 0
+    assert gaps and all(g % 7 == 0 for g in gaps)    # back-to-back bursts merge into multiples
+
+
+def test_latency_lowered_mid_run_drops_the_oldest_measurements(truth):
+    h = Harness(Observer, params={"latency": 5})
+    out = [h.step_samples(truth=m)["state"] for m in truth[:20]]
+    assert out[5].t == 0 and out[19].t == 14 * PERIOD_NS
+    old = h.component.params
+    h.component.params = Observer.Params(latency=1)
+    h.component.on_params(old)
+    nxt = h.step_samples(truth=truth[20])["state"]
+    assert nxt.t == 19 * PERIOD_NS       # now one tick behind
+
+
+def test_a_fault_switched_by_a_graph_event(tmp_path):
+    from dataflow.graph import parse_graph
+    from dataflow.log import read_topic
+    from dataflow.runtime import run_single
+    g = parse_graph("""
+name: fault
+clock: {period: 5ms, duration: 1s}
+events:
+  - {name: stuck, at: 0.5s, set: {observer.frozen: true}}
+components:
+  driver: {type: components.driver:ReferenceDriver, inputs: {state: vehicle/state}}
+  vehicle:
+    type: components.vehicle:Vehicle10DoF
+    params: {vx0: 23.422026814797103}
+    inputs: {command: {from: driver/command, delay: 1}}
+  observer: {type: components.observer:Observer, inputs: {truth: vehicle/state}}
+""", file="fault.yaml")
+    log = tmp_path / "f.mcap"
+    assert run_single(g, record_path=log, progress=False).status == "completed"
+    obs = read_topic(log, "observer/state")
+    xs = [s.value.x for s in obs]
+    assert len(set(xs[:100])) == 100 and len(set(xs[100:])) == 1 and xs[100] == xs[99]
+    assert [s.t for s in read_topic(log, "events/stuck")] == [500_000_000]
