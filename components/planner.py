@@ -29,7 +29,10 @@ mu = 0.5 or 0.3 asks for no more grip than the road has.  At mu = 1 the profile 
 driver's (0.5 g, 4 m/s^2, 2 m/s^2 on this track).
 
 The reference's derivatives are exact for this motion: dv = (v_{k+1} - v_k) / Ts, dpsi = kappa v,
-r = kappa v, dr = kappa' v^2 + kappa dv; the lateral speed reference (flatness) is 0.
+r = kappa v, dr = kappa' v^2 + kappa dv.  The lateral speed (for the flatness controller's z2) is a
+linear bicycle's in steady cornering, V_y = r (L_r - m L_f V^2 / (L C_r)), with its time
+derivative; the second derivatives of V_y and r are left at 0.  ``yaw_rec`` (the yaw the reports
+compare with) is the path's heading minus that sideslip.
 Tunable during a run (``events:``): ``mu`` (told a new friction), ``stop_ahead`` (an obstacle
 appears that many metres ahead of the desired point: stop ``stop_margin`` before it; 0 clears it).
 """
@@ -70,6 +73,14 @@ class SpeedPlanner(Component):
         stop_margin: float = 5.0     # [m] stop this far before the obstacle
         jerk: float = 10.0           # [m/s^3] how fast the desired acceleration may change
         catch_up: float = 5.0        # [1/s] extra braking per m/s above the envelope
+        # the lateral-speed reference of a linear bicycle in steady cornering (for the flatness
+        # controller's z2 = m L_f V_y - I_z r); the defaults are that controller's nominal car
+        # (components.controllers.FlatVehicle); sideslip: false gives V_y = 0
+        sideslip: bool = True
+        nominal_mass: float = 1600.0   # [kg]
+        nominal_lf: float = 1.10       # [m]
+        nominal_lr: float = 1.60       # [m]
+        nominal_cr: float = 1.2e5      # [N/rad] rear axle cornering stiffness
         ds: float = 0.25             # [m] planning grid
 
         def __post_init__(self):
@@ -109,6 +120,9 @@ class SpeedPlanner(Component):
         with np.errstate(divide="ignore"):
             self._v_curv = np.minimum(v_max, np.sqrt(self.a_lat / np.maximum(np.abs(self._kappa), 1e-12)))
         self._v_curv_sq = self._v_curv ** 2
+        L = p.nominal_lf + p.nominal_lr
+        self._k_us = p.nominal_mass * p.nominal_lf / (L * p.nominal_cr) if p.sideslip else 0.0
+        self._lr = p.nominal_lr if p.sideslip else 0.0
 
     def reset(self) -> None:
         p = self.params
@@ -187,9 +201,14 @@ class SpeedPlanner(Component):
         v_next = max(v + a * ts, 0.0)
         dv = (v_next - v) / ts
         self.a = dv
-        ref = Reference(s=s, x=x, y=y, psi=psi, kappa=kappa, dpsi=kappa * v, v=v, dv=dv, dv_lead=dv,
-                        ax=dv, ay=kappa * v * v, r=kappa * v, dr=dkappa * v * v + kappa * dv,
-                        x_rec=x, y_rec=y, yaw_rec=psi, valid=True)
+        r_d = kappa * v
+        dr_d = dkappa * v * v + kappa * dv
+        gain = self._lr - self._k_us * v * v          # V_y = r (L_r - m L_f V^2 / (L C_r))
+        vy = r_d * gain
+        dvy = dr_d * gain - 2.0 * self._k_us * r_d * v * dv
+        ref = Reference(s=s, x=x, y=y, psi=psi, kappa=kappa, dpsi=r_d, v=v, dv=dv, dv_lead=dv,
+                        ax=dv, ay=kappa * v * v, vy=vy, dvy=dvy, r=r_d, dr=dr_d,
+                        x_rec=x, y_rec=y, yaw_rec=psi - math.atan2(vy, v) if v > 0.5 else psi, valid=True)
         self.s = s + 0.5 * (v + v_next) * ts
         self.v = v_next
         return {"target": ref}

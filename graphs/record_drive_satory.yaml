@@ -1,6 +1,8 @@
 # The "actual drive" of the paper's second level: the reference driver (pure pursuit + speed PI on
 # the track's profile, obeying the road-side beacons' limits) drives one lap of the Satory-like
-# road circuit (data/satory_routiere.yaml, 3.4 km, radii down to 22 m) at mu = 1.
+# road circuit (data/satory_routiere.yaml, 3.4 km, radii down to 22 m) at mu = 1, with the second
+# level's car (the CommonRoad multi-body model; it steers almost neutrally, hence the driver's
+# small understeer gradient).
 # Regenerate the shipped recording with
 #   dataflow run graphs/record_drive_satory.yaml --single-process --record data/satory_drive.mcap
 name: reference-drive-satory
@@ -9,12 +11,12 @@ record: {topics: [vehicle/state, driver/command]}
 components:
   driver:
     type: components.driver:ReferenceDriver
-    params: {track: ../data/satory_routiere.yaml}
+    params: {track: ../data/satory_routiere.yaml, understeer_gradient: 0.0001}
     inputs: {state: vehicle/state}
     process: sim
   vehicle:
-    type: components.vehicle:Vehicle10DoF
-    params: {mu: 1.0, substeps: 5, vx0: 25.0}   # the track's start: origin, heading 0, profile speed
+    type: components.vehicle_mb:VehicleMB
+    params: {mu: 1.0, vx0: 25.0}   # the track's start: origin, heading 0, profile speed
     inputs:
       command: {from: driver/command, delay: 1}
     process: sim

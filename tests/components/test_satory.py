@@ -147,3 +147,19 @@ def test_a_beacon_heard_in_time_caps_the_speed_over_its_zone(track):
     # within 0.02 m/s (0.07 km/h): the jerk-limited approach to a cap, discretised at 5 ms
     assert inside and max(inside) <= b.limit + 0.02
     assert max(r.v for r in out if r.s < b.start - 50.0) > b.limit + 4.0     # not slowed too early
+
+
+def test_every_level2_experiment_case_is_a_valid_graph():
+    from components.experiments_level2 import GRAPH, cases, graph_text
+    from dataflow.graph import parse_graph
+    todo = cases({"main", "faults", "events"})
+    assert len(todo) == 18 + 3 * 7 + 3
+    for c in todo:
+        g = parse_graph(graph_text(c), file=c.name, base_dir=GRAPH.parent)
+        comps = g.components
+        if c.group == "main":
+            assert comps["vehicle"].params.mu == c.mu
+            assert (comps["reference"].cls is SpeedPlanner) == (c.ref == "planner")
+            if c.ref == "planner":
+                assert comps["reference"].params.mu == c.mu
+        assert ("estimator" in comps) == (c.kind == "mfc")

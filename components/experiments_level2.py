@@ -1,0 +1,412 @@
+"""The second simulation level's cases of ``docs/results.md``, run, tabulated and plotted::
+
+    python -m components.experiments_level2 [--out logs/level2] [--jobs 2] [--only main,faults,events]
+                                            [--figures docs/figures]
+
+Every case is ``graphs/sil_level2.yaml`` (the CommonRoad multi-body car on the Satory-like road,
+reference from the real-time speed planner) with its controller and reference swapped and
+``--set``-style overrides, run by :func:`dataflow.runtime.run_single` and recorded to
+``OUT/logs/<case>.mcap`` (``dataflow report`` reads any of them again; each log holds the graph
+as run).
+
+Groups:
+
+- ``main``: PID / flatness / MFC at mu = 1, 0.5, 0.3 (the paper's three frictions for this stage),
+  each with the friction-aware planner (told the road's mu) and with the reference rebuilt from
+  the drive recorded at mu = 1 (``data/satory_drive.mcap``), side by side;
+- ``faults``: the three controllers at mu = 1 (planner) through each observer fault;
+- ``events``: ``graphs/sil_level2_events.yaml`` (rain, an obstacle, a heavier car) per controller.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import multiprocessing
+import os
+import pathlib
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+GRAPH = ROOT / "graphs" / "sil_level2.yaml"
+EVENTS_GRAPH = ROOT / "graphs" / "sil_level2_events.yaml"
+MUS = (1.0, 0.5, 0.3)
+#: Start speed [m/s] per friction (the planner's and the car's): the track starts 160 m before a
+#: 200 m-radius bend, which the planner takes at 17 m/s at mu = 0.3.
+V0 = {1.0: 25.0, 0.5: 20.0, 0.3: 15.0}
+#: One lap and a little more [s]: the planner's lap with the beacons is 187 s at mu = 1 and
+#: longer on a slippery road; the recorded drive lasts 190 s.
+DURATION = {("planner", 1.0): 190, ("planner", 0.5): 235, ("planner", 0.3): 300}
+RECORDED_DURATION = 188
+#: Radius under which a bend counts as one of "the sharpest curves" [m] (four bends: 22-28 m).
+SHARP_RADIUS = 30.0
+
+CONTROLLERS = {
+    "mfc": None,   # the graph's own (components.controllers:ModelFreeController, with the estimator)
+    "pid": {"type": "components.controllers:PIDController"},
+    "flat": {"type": "components.controllers:FlatnessController"},
+}
+
+#: Observer faults (components/observer.py), at mu = 1 with the planner.  Graph ``events:`` switch
+#: the timed ones inside the 22 m hairpin (arc length 1853-1876 m).
+FAULTS: dict[str, dict] = {
+    "none": {},
+    "noise (all channels)": {"params": {"noise": {"position": 0.01, "angle": 0.001, "speed": 0.01,
+                                                  "rate": 0.001, "accel": 0.05}}},
+    "bias (yaw 0.5 deg, speed 0.1 m/s)": {"params": {"bias": {"angle": 0.00873, "speed": 0.1}}},
+    "drift (position 5 mm/s)": {"params": {"drift": {"position": 0.005}}},
+    "frozen 1 s in the 22 m hairpin": {"events": [
+        {"name": "freeze", "when": {"topic": "reference/target", "field": "s", "above": 1850.0},
+         "set": {"observer.frozen": True}},
+        {"name": "thaw", "when": {"topic": "reference/target", "field": "s", "above": 1860.0},
+         "set": {"observer.frozen": False}}]},
+    "dropouts (1 %/tick, 100 ms bursts)": {"params": {"dropout": 0.01, "dropout_ticks": 20}},
+    "delay 20 ms": {"params": {"latency": 4}},
+}
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    kind: str                   # mfc | pid | flat
+    group: str
+    ref: str = "planner"        # planner | recorded
+    mu: float = 1.0
+    fault: str = "none"
+    info: dict = field(default_factory=dict, compare=False, hash=False)
+
+
+def graph_text(case: Case) -> str:
+    """The YAML of one case: sil_level2.yaml (or the events graph) with its swaps applied."""
+    src = EVENTS_GRAPH if case.group == "events" else GRAPH
+    data = yaml.safe_load(src.read_text())
+    comps = data["components"]
+    data["name"] = f"l2-{case.name}".replace("_", "-")
+    if case.group != "events":
+        mu, v0 = case.mu, V0[case.mu]
+        comps["vehicle"]["params"].update(mu=mu, vx0=v0)
+        if case.ref == "planner":
+            comps["reference"]["params"].update(mu=mu, v0=v0)
+            data["clock"]["duration"] = f"{DURATION[('planner', mu)]}s"
+        else:
+            comps["reference"] = {"type": "components.reference:RecordedReference",
+                                  "params": {"source": "../data/satory_drive.mcap", "topic": "vehicle/state",
+                                             "lead": 0.01},
+                                  "process": "control"}
+            del comps["beacons"]
+            comps["vehicle"]["params"]["vx0"] = 25.0
+            data["clock"]["duration"] = f"{RECORDED_DURATION}s"
+    if CONTROLLERS[case.kind] is not None:
+        ctl = comps["controller"]
+        comps["controller"] = {**CONTROLLERS[case.kind], "inputs": {"measured": ctl["inputs"]["measured"],
+                                                                 "desired": ctl["inputs"]["desired"]},
+                               "process": ctl["process"]}
+        del comps["estimator"]
+    fault = FAULTS[case.fault]
+    if fault.get("params"):
+        comps["observer"]["params"] = copy.deepcopy(fault["params"])
+    if fault.get("events"):
+        data["events"] = copy.deepcopy(fault["events"])
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def cases(groups: set[str]) -> list[Case]:
+    out: list[Case] = []
+    if "main" in groups:
+        for ref in ("planner", "recorded"):
+            for mu in MUS:
+                for k in ("pid", "flat", "mfc"):
+                    out.append(Case(f"{ref}_{k}_mu{mu:g}", k, "main", ref, mu))
+    if "faults" in groups:
+        for i, f in enumerate(FAULTS):
+            for k in ("pid", "flat", "mfc"):
+                out.append(Case(f"fault{i}_{k}", k, "faults", fault=f))
+    if "events" in groups:
+        for k in ("pid", "flat", "mfc"):
+            out.append(Case(f"events_{k}", k, "events"))
+    return out
+
+
+def sharp_curve_error(run) -> float:
+    """[m] max |e_y| where the reference bends at a radius under SHARP_RADIUS."""
+    m = np.abs(run.ref["kappa"]) >= 1.0 / SHARP_RADIUS
+    return float(np.max(np.abs(run.e_y[m]))) if m.any() else float("nan")
+
+
+def run_case(case: Case, logdir: pathlib.Path) -> dict:
+    from dataflow.graph import parse_graph
+    from dataflow.runtime import run_single
+
+    from .report import load_run, metrics
+
+    log = logdir / f"{case.name}.mcap"
+    try:
+        g = parse_graph(graph_text(case), file=f"<{case.name}>", base_dir=GRAPH.parent)
+    except Exception as exc:  # GraphError does not cross a process pool (pickling)
+        raise RuntimeError(f"case {case.name}: {exc}") from None
+    t0 = time.perf_counter()
+    res = run_single(g, record_path=log, progress=False)
+    run = load_run(log)
+    m = metrics(run)
+    m.update(case=case.name, group=case.group, ref=case.ref, fault=case.fault, status=res.status,
+             error=res.error, wall_s=round(time.perf_counter() - t0, 2), sharp_m=sharp_curve_error(run),
+             vmean_kmh=float(np.mean(run.veh["vx"])) * 3.6, mu=case.mu, kind=case.kind)
+    return m
+
+
+# ----------------------------------------------------------------------------- tables
+
+def _f(x, nd=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}g}" if abs(x) < 1000 else f"{x:.0f}"
+
+
+def _lost(m):
+    if m["status"] != "completed":
+        return f"**{m['status']}**"
+    return "-" if m["lost_path_at_s"] is None else f"**{m['lost_path_at_s']:.1f} s**"
+
+
+NAMES = {"pid": "PID", "flat": "flatness", "mfc": "MFC"}
+
+
+def main_table(ms: list[dict]) -> str:
+    cols = ["reference", "mu", "controller", "V_x km/h", "yaw deg", "e_y m", "e_y in bends R < 30 m",
+            "mean speed km/h", "lost path"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for ref in ("planner", "recorded"):
+        for mu in MUS:
+            for k in ("pid", "flat", "mfc"):
+                m = next((m for m in ms if m["group"] == "main" and m["ref"] == ref and m["mu"] == mu
+                          and m["kind"] == k), None)
+                if m is None:
+                    continue
+                label = "planner (told mu)" if ref == "planner" else "recorded at mu = 1"
+                lines.append("| " + " | ".join([label, f"{mu:g}", NAMES[k], _f(m["vx_abs_kmh"]),
+                                                _f(m["yaw_abs_deg"]), _f(m["lat_abs_m"]), _f(m["sharp_m"]),
+                                                _f(m["vmean_kmh"]), _lost(m)]) + " |")
+    return "\n".join(lines)
+
+
+def faults_table(ms: list[dict]) -> str:
+    cols = ["observer fault"] + [f"{NAMES[k]} max e_y m" for k in ("pid", "flat", "mfc")] + \
+           [f"{NAMES[k]} V_x km/h" for k in ("pid", "flat", "mfc")]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for f in FAULTS:
+        row = [f]
+        got = {m["kind"]: m for m in ms if m["group"] == "faults" and m["fault"] == f}
+        for k in ("pid", "flat", "mfc"):
+            m = got.get(k)
+            row.append("-" if m is None else (_f(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
+                                              m["status"] == "completed" else f"lost ({_lost(m)})"))
+        for k in ("pid", "flat", "mfc"):
+            m = got.get(k)
+            row.append("-" if m is None else _f(m["vx_abs_kmh"]))
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def events_table(ms: list[dict]) -> str:
+    cols = ["controller", "V_x km/h", "e_y m", "lost path"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for m in ms:
+        if m["group"] == "events":
+            lines.append("| " + " | ".join([NAMES[m["kind"]], _f(m["vx_abs_kmh"]), _f(m["lat_abs_m"]),
+                                            _lost(m)]) + " |")
+    return "\n".join(lines)
+
+
+def tables(ms: list[dict]) -> str:
+    parts = []
+    if any(m["group"] == "main" for m in ms):
+        parts += ["## Level 2: maximum absolute errors over a lap", "", main_table(ms), ""]
+    if any(m["group"] == "faults" for m in ms):
+        parts += ["## Level 2: observer faults (mu = 1, planner)", "", faults_table(ms), ""]
+    if any(m["group"] == "events" for m in ms):
+        parts += ["## Level 2: the events run", "", events_table(ms), ""]
+    return "\n".join(parts)
+
+
+# ----------------------------------------------------------------------------- figures
+
+def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi: int = 80) -> list[pathlib.Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .report import load_run
+    from .track import load_track
+
+    figdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    colors = {"pid": "tab:orange", "flat": "tab:green", "mfc": "tab:blue"}
+    main = [m for m in ms if m["group"] == "main"]
+    if main:
+        tr = load_track(ROOT / "data" / "satory_routiere.yaml", ds=1.0)
+        fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex="col")
+        for row, mu in enumerate(MUS):
+            for col, ref in enumerate(("planner", "recorded")):
+                ax = axes[row, col]
+                for k in ("pid", "flat", "mfc"):
+                    m = next((m for m in main if m["ref"] == ref and m["mu"] == mu and m["kind"] == k), None)
+                    if m is None:
+                        continue
+                    r = load_run(logdir / f"{m['case']}.mcap")
+                    ax.plot(r.t, np.clip(r.e_y, -3, 3), lw=0.7, color=colors[k], label=NAMES[k])
+                ax.set_title(f"mu = {mu:g}, {'planner told mu' if ref == 'planner' else 'reference recorded at mu = 1'}",
+                             fontsize=9)
+                ax.set_ylabel("e_y [m] (clipped at 3)")
+                ax.grid(alpha=0.3)
+                if row == 2:
+                    ax.set_xlabel("t [s]")
+        axes[0, 0].legend(fontsize=8)
+        fig.tight_layout()
+        p = figdir / "level2_lateral.png"
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+        # the track, the beacons, the MFC's path at mu = 1
+        fig, ax = plt.subplots(figsize=(6, 7))
+        ax.plot(tr.x, tr.y, color="0.6", lw=3, label="track centre line")
+        m = next((m for m in main if m["ref"] == "planner" and m["mu"] == 1.0 and m["kind"] == "mfc"), None)
+        if m is not None:
+            r = load_run(logdir / f"{m['case']}.mcap")
+            ax.plot(r.veh["x"], r.veh["y"], color="tab:blue", lw=0.8, label="MFC, mu = 1")
+        for b in tr.beacons:
+            ax.plot(b.x, b.y, "r^")
+            ax.annotate(f"{b.name} {b.limit * 3.6:.0f} km/h", (b.x, b.y), fontsize=7)
+        sharp = np.abs(tr.kappa) >= 1.0 / SHARP_RADIUS
+        ax.plot(tr.x[sharp], tr.y[sharp], ".", color="tab:red", ms=1, label=f"R < {SHARP_RADIUS:g} m")
+        ax.set_aspect("equal")
+        ax.legend(fontsize=7, loc="lower right")
+        ax.set_title("Satory-like road circuit (3.4 km)", fontsize=9)
+        fig.tight_layout()
+        p = figdir / "level2_track.png"
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+        # speed: reference and actual, MFC, three frictions, planner
+        fig, ax = plt.subplots(figsize=(10, 3.6))
+        for mu, ls in zip(MUS, ("-", "--", ":")):
+            m = next((m for m in main if m["ref"] == "planner" and m["mu"] == mu and m["kind"] == "mfc"), None)
+            if m is None:
+                continue
+            r = load_run(logdir / f"{m['case']}.mcap")
+            ax.plot(r.t, r.ref["v"] * 3.6, color="0.5", lw=1.5, ls=ls)
+            ax.plot(r.t, r.veh["vx"] * 3.6, color="tab:blue", lw=0.7, ls=ls, label=f"MFC mu = {mu:g}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("V_x [km/h] (grey: planner)")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        p = figdir / "level2_speed.png"
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+    faults = [m for m in ms if m["group"] == "faults"]
+    if faults:
+        fig, ax = plt.subplots(figsize=(9, 3.8))
+        names = list(FAULTS)
+        w = 0.27
+        for i, k in enumerate(("pid", "flat", "mfc")):
+            vals = []
+            for f in names:
+                m = next((m for m in faults if m["fault"] == f and m["kind"] == k), None)
+                vals.append(np.nan if m is None else min(m["lat_abs_m"], 3.0))
+            ax.bar(np.arange(len(names)) + (i - 1) * w, vals, w, color=colors[k], label=NAMES[k])
+        ax.set_xticks(np.arange(len(names)))
+        ax.set_xticklabels([n.split(" (")[0] for n in names], fontsize=8, rotation=15)
+        ax.set_ylabel("max |e_y| [m] (clipped at 3)")
+        ax.set_title("Level 2, mu = 1: lateral error under observer faults", fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+        fig.tight_layout()
+        p = figdir / "level2_faults.png"
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+    ev = [m for m in ms if m["group"] == "events"]
+    if ev:
+        from dataflow.log import read_topic
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
+        for m in ev:
+            r = load_run(logdir / f"{m['case']}.mcap")
+            a1.plot(r.t, r.veh["vx"] * 3.6, lw=0.7, color=colors[m["kind"]], label=NAMES[m["kind"]])
+            a2.plot(r.t, np.clip(r.e_y, -3, 3), lw=0.7, color=colors[m["kind"]])
+        r = load_run(logdir / f"{ev[0]['case']}.mcap")
+        a1.plot(r.t, r.ref["v"] * 3.6, color="0.5", lw=1.2, label="planner")
+        from dataflow.log import log_info
+        for topic in log_info(logdir / f"{ev[0]['case']}.mcap").topics:
+            if topic.startswith("events/"):
+                for s in read_topic(logdir / f"{ev[0]['case']}.mcap", topic):
+                    for a in (a1, a2):
+                        a.axvline(s.t * 1e-9, color="tab:red", lw=0.6, ls="--")
+                    a1.annotate(topic[7:], (s.t * 1e-9, 5), fontsize=7, rotation=90, color="tab:red")
+        a1.set_ylabel("V_x [km/h]")
+        a2.set_ylabel("e_y [m]")
+        a2.set_xlabel("t [s]")
+        a1.legend(fontsize=7)
+        for a in (a1, a2):
+            a.grid(alpha=0.3)
+        fig.tight_layout()
+        p = figdir / "level2_events.png"
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+# ----------------------------------------------------------------------------- entry point
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m components.experiments_level2",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="logs/level2", help="output folder (logs/, tables.md, results.json)")
+    ap.add_argument("--figures", default=None, help="figure folder (default OUT/figures)")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--only", default="main,faults,events", help="comma-separated groups")
+    a = ap.parse_args(argv)
+    groups = {g.strip() for g in a.only.split(",") if g.strip()}
+    unknown = groups - {"main", "faults", "events"}
+    if unknown:
+        ap.error(f"unknown group(s): {', '.join(sorted(unknown))}")
+    out = pathlib.Path(a.out)
+    logdir = out / "logs"
+    logdir.mkdir(parents=True, exist_ok=True)
+    figdir = pathlib.Path(a.figures) if a.figures else out / "figures"
+    todo = cases(groups)
+    t0 = time.perf_counter()
+    print(f"{len(todo)} runs on {a.jobs} process(es) into {logdir}", file=sys.stderr)
+    ms = []
+    if a.jobs > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=a.jobs, mp_context=ctx) as ex:
+            for i, m in enumerate(ex.map(run_case, todo, [logdir] * len(todo))):
+                ms.append(m)
+                print(f"[{i + 1}/{len(todo)}] {m['case']}: {m['status']}, e_y {_f(m['lat_abs_m'])} m, "
+                      f"V_x {_f(m['vx_abs_kmh'])} km/h ({m['wall_s']} s)", file=sys.stderr)
+    else:
+        for i, c in enumerate(todo):
+            ms.append(run_case(c, logdir))
+            print(f"[{i + 1}/{len(todo)}] {c.name}: {ms[-1]['status']}", file=sys.stderr)
+    text = tables(ms)
+    (out / "tables.md").write_text(text)
+    (out / "results.json").write_text(json.dumps(ms, indent=1, default=str))
+    print(text)
+    paths = make_figures(ms, logdir, figdir)
+    print(f"figures: {', '.join(str(p) for p in paths)}", file=sys.stderr)
+    print(f"{len(ms)} runs in {time.perf_counter() - t0:.1f} s; tables in {out / 'tables.md'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+# The paper's second simulation level (its pro-SiVIC/RTMaps stage): the model-free controller drives
+# the CommonRoad multi-body car (29 states, PAC2002 tires) around a Satory-like 3.4 km road circuit
+# with radii down to 22 m, on a reference generated in real time by a speed planner that knows the
+# track, the friction it is told and the road-side beacons' speed limits.
+#   dataflow run graphs/sil_level2.yaml [--set vehicle.mu=0.5 --set reference.mu=0.5]
+#   dataflow report logs/sil-level2-*.mcap
+#   events (rain, an obstacle, a heavier car): graphs/sil_level2_events.yaml; results: docs/results.md
+name: sil-level2
+clock: {period: 5ms, duration: 190s, mode: sim}     # one lap at mu = 1 (187.3 s)
+record: {topics: ["*"], process: control}
+report: components.report:report
+components:
+  reference:
+    type: components.planner:SpeedPlanner
+    params: {track: ../data/satory_routiere.yaml, mu: 1.0, v0: 25.0}   # told mu: the road's, by default
+    inputs: {limits: beacons/limit}
+    process: control
+  beacons:
+    type: components.beacons:Beacons
+    params: {track: ../data/satory_routiere.yaml}
+    inputs: {state: {from: observer/state, delay: 1}}
+    process: sim
+  vehicle:
+    type: components.vehicle_mb:VehicleMB
+    params: {mu: 1.0, vx0: 25.0}
+    inputs:
+      command: {from: controller/command, delay: 1}
+    process: sim
+  observer:
+    type: components.observer:Observer
+    inputs: {truth: vehicle/state}
+    process: sim
+  estimator:
+    type: components.estimator:AlgebraicEstimator
+    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
+    inputs:
+      measured: observer/state
+      desired: reference/target
+      command: {from: controller/command, delay: 1}
+    process: control
+  controller:
+    type: components.controllers:ModelFreeController
+    params:
+      longitudinal: {alpha: 1.5, kp: 2.0}
+      # level-2 gains: wn 3 rad/s, zeta 0.83 (the paper's kp 1.9, kd 0.5 let e_y reach 1.5 m in
+      # the 22 m bends; docs/results.md)
+      lateral: {alpha: 1.95, kp: 9.0, kd: 5.0}
+    inputs:
+      measured: observer/state
+      desired: reference/target
+      f: estimator/f
+    process: control
