@@ -183,8 +183,12 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                         where = ""
                         if graph.hosts:
                             where = " (on host(s) " + ", ".join(sorted({graph.host_of(p) or "?" for p in missing})) + ")"
+                        stuck = "".join(_where_stuck(p, workers[p], logs[p], run_id) for p in missing if p in workers)
+                        for p in missing:   # stuck: they would not hear the stop either
+                            if p in workers and workers[p].poll() is None:
+                                workers[p].kill()
                         raise _Abort(f"start timeout ({start_timeout:g} s): component(s) "
-                                     f"{', '.join(comps)}{where} did not announce themselves")
+                                     f"{', '.join(comps)}{where} did not announce themselves{stuck}")
                     st.cv.wait(0.05)
                     if monotonic_ns() - polled > 1_000_000_000:   # a fallback query now and then
                         polled = monotonic_ns()
@@ -367,7 +371,8 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
                 code = None
             raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
                          + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
-                            else f"did not open its zenoh session within {start_timeout:g} s"),
+                            else f"did not open its zenoh session within {start_timeout:g} s"
+                                 f"{_where_stuck(proc, w, logs[proc], run_id)}"),
                          groups[proc][0])
         endpoints.append(ep)
 
@@ -391,6 +396,62 @@ def _read_endpoint(w: subprocess.Popen, deadline_ns: int) -> str | None:
             line = buf.split(b"\n", 1)[0].decode()
             return line.split(" ", 1)[1] if line.startswith("endpoint ") else None
     return None
+
+
+def _where_stuck(proc: str, w: subprocess.Popen, log: Any, run_id: str, wait_s: float = 2.0) -> str:
+    """Where a live worker that is late to start is stuck: it dumps every thread's Python stack
+    to its stderr on SIGUSR1 (faulthandler).  The innermost frame of its main thread, for the
+    error line, and the whole dump saved to a file named there.  "" when it is gone."""
+    if w.poll() is not None:
+        return ""
+    try:
+        log.flush()
+        start = os.fstat(log.fileno()).st_size
+        os.kill(w.pid, signal.SIGUSR1)
+    except OSError:
+        return ""
+    deadline = monotonic_ns() + int(wait_s * 1e9)
+    dump, size, still = "", start, 0
+    while monotonic_ns() < deadline:   # bounded: until the dump is whole and stops growing
+        threading.Event().wait(0.02)
+        now = os.fstat(log.fileno()).st_size
+        if now == size and "<module>" in dump:
+            still += 1
+            if still >= 3:
+                break
+        else:
+            still = 0
+        size = now
+        # pread: the worker writes through the same open file, whose offset must not move
+        dump = os.pread(log.fileno(), max(0, now - start), start).decode(errors="replace")
+    main = _main_thread_frame(dump)
+    if not main:
+        return f"; process {proc!r} (pid {w.pid}) did not dump its stacks"
+    path = pathlib.Path(tempfile.gettempdir()) / f"dataflow-{run_id}-{proc}.stacks.txt"
+    try:
+        path.write_text(dump)
+        saved = f" (all threads: {path})"
+    except OSError:
+        saved = ""
+    return f"; process {proc!r} (pid {w.pid}) is stuck at {main}{saved}"
+
+
+def _main_thread_frame(dump: str) -> str:
+    """``file:line in function: source`` of the innermost frame of the main thread (the one
+    that runs a ``<module>``) in a faulthandler dump, leaving out the standard library's."""
+    import linecache
+    import re
+    import sysconfig
+    stdlib = sysconfig.get_paths()["stdlib"]
+    for block in dump.split("\n\n"):
+        frames = re.findall(r'File "([^"]+)", line (\d+) in (\S+)', block)
+        if any(f[2] == "<module>" for f in frames):
+            ours = [f for f in frames if not (f[0].startswith(stdlib) or f[0].startswith("<"))]
+            file, line, fn = (ours or frames)[0]
+            src = linecache.getline(file, int(line)).strip()
+            short = "/".join(pathlib.Path(file).parts[-2:])
+            return f"{short}:{line} in {fn}" + (f": {src[:100]}" if src else "")
+    return ""
 
 
 def _who(names: list[str]) -> str:

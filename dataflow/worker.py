@@ -10,6 +10,7 @@ print and swallow it), reported on ``_ctl/error`` and ends the run.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import os
 import pathlib
@@ -397,6 +398,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--components", required=True)
     args = ap.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the supervisor decides how a run ends
+    # SIGUSR1 dumps every thread's Python stack to stderr: the supervisor asks for it when this
+    # worker does not start in time, and says where it was stuck
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     spec = json.loads(sys.stdin.read())
     cpus = spec.get("cpus")
     if cpus:   # before zenoh starts its threads, so that they inherit it

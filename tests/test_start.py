@@ -1,0 +1,34 @@
+"""Multi-process start-up: a worker stuck while starting is named with where it is stuck."""
+
+import pathlib
+import re
+
+from dataflow.graph import parse_graph
+from dataflow.supervisor import run_multi
+
+STUCK = """\
+name: stuck
+clock: {period: 5ms, duration: 1s}
+components:
+  src: {type: tests.kit:Source}
+  hang: {type: tests.start_kit:HangInSetup}
+  gain: {type: tests.kit:Gain, inputs: {x: src/out}}
+"""
+
+
+def test_a_worker_stuck_while_starting_is_named_with_where_it_is_stuck(tmp_path):
+    g = parse_graph(STUCK, file="stuck.yaml")
+    r = run_multi(g, progress=False, start_timeout=2.0)
+    assert r.status == "failed"
+    assert "\n" not in r.error
+    assert r.error.startswith("start timeout (2 s): component(s) hang did not announce themselves; "
+                              "process 'hang' (pid "), r.error
+    # the innermost frame of its main thread, from the stacks it dumped on SIGUSR1
+    m = re.search(r"is stuck at (\S+):(\d+) in (\w+): (.*) \(all threads: (\S+)\)$", r.error)
+    assert m, r.error
+    file, _, fn, src, stacks = m.groups()
+    assert (file, fn) == ("tests/start_kit.py", "setup") and "Event().wait()" in src
+    dump = pathlib.Path(stacks).read_text()
+    assert "start_components" in dump and "Thread 0x" in dump
+    pathlib.Path(stacks).unlink()
+    assert r.processes == 3
