@@ -36,6 +36,7 @@ class _State:
         self.cv = threading.Condition()
         self.progress = {p: -1 for p in procs}
         self.ready: set[str] = set()
+        self.said_ready: set[str] = set()     # local workers that said so on their pipe
         self.error: str | None = None
         self.error_component: str | None = None
         self.lost: list[tuple[str, str]] = []
@@ -160,16 +161,34 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
         return state
     ctl = ControlServer(session, run_id, sup_ep, handle)
     result = None
+    def on_line(proc: str, line: str) -> None:   # a local worker's word on its stdout
+        if line == "ready":
+            with st.cv:
+                st.said_ready.add(proc)
+                st.cv.notify_all()
+
+    def settle() -> None:
+        """A local worker that said it is ready is, once its tokens reached us: it declared its
+        subscribers (horizon, stop, ...) before them on the same link, so we know those by then
+        (the pipe alone could overtake them)."""
+        for p in st.said_ready - st.ready:
+            if all(c in st.alive for c in groups[p]):
+                st.ready.add(p)
+
+    mesh = not (hs or connect or listen)
     with _Signals() as sig:
         try:
             spawn_workers(graph, local, run_id=run_id, sup_ep=sup_ep, record_path=record_path, info=info,
                           start_timeout=start_timeout, python=python, workers=workers, logs=logs,
-                          mesh=not (hs or connect or listen))
+                          mesh=mesh, on_line=on_line)
             # ---- wait until every process is ready ------------------------------------------
             deadline = monotonic_ns() + int(start_timeout * 1e9)
             polled = monotonic_ns()
             with st.cv:
-                while len(st.ready) < len(procs):
+                while True:
+                    settle()
+                    if len(st.ready) >= len(procs):
+                        break
                     dead = _dead(workers)
                     if st.error or dead or sig.received is not None:
                         break
@@ -193,11 +212,15 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                     if monotonic_ns() - polled > 1_000_000_000:   # a fallback query now and then
                         polled = monotonic_ns()
                         st.cv.release()
-                        try:
-                            found = poll_tokens(session, ready_key(run_id, "*"), 0.3)
+                        try:   # the tokens of the mesh's workers, or the ready tokens of clients
+                            found = poll_tokens(session, live_key(run_id, "*", "*") if mesh
+                                                else ready_key(run_id, "*"), 0.3)
                         finally:
                             st.cv.acquire()
-                        st.ready.update(k.rsplit("/", 1)[-1] for k in found)
+                        if mesh:
+                            st.alive.update(k.rsplit("/", 1)[-1] for k in found)
+                        else:
+                            st.ready.update(k.rsplit("/", 1)[-1] for k in found)
             # ---- run ------------------------------------------------------------------------
             if on_start is not None:
                 on_start(run_id)
@@ -325,11 +348,12 @@ class _Abort(Exception):
 
 def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
                   record_path: pathlib.Path | None, info: dict, start_timeout: float, python: str | None,
-                  workers: dict, logs: dict, mesh: bool = True) -> None:
+                  workers: dict, logs: dict, mesh: bool = True, on_line: Any = None) -> None:
     """Start the workers of the placement groups ``local``; each connects to ``sup_ep`` and, with
     ``mesh``, to the workers started before it (one direct link per pair).  Behind a router-mode
     session (hosts, --connect) the workers are zenoh clients of that router: peers behind a router
-    left a worker's token unseen now and then."""
+    left a worker's token unseen now and then.  ``on_line(process, line)`` gets each line a
+    worker prints after its endpoint (``ready``), from a thread of its own."""
     groups = graph.processes()
     host = "127.0.0.1"
     specs = {}
@@ -349,9 +373,11 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
         env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
         workers[proc] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=logs[proc], env=env, start_new_session=True)
-    # ... and they open their sessions in turn: each picks its own free port, says which,
-    # and the next connects to the supervisor and to every worker before it (one link a
-    # pair, and no two runs can ever fight over a port chosen for them)
+    # ... and they open their sessions in turn: each picks its own free port, connects to the
+    # supervisor and to every worker before it (one link a pair, and no two runs can ever
+    # fight over a port chosen for them), makes all its zenoh declarations, and only then says
+    # where it listens.  So the start-up declarations of two processes never overlap a
+    # connection between them (zenoh 1.10.2 deadlocks there now and then: transport.wait_peers).
     endpoints: list[str] = []
     deadline = monotonic_ns() + int(start_timeout * 1e9)
     for proc in local:
@@ -363,8 +389,9 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
             w.stdin.close()
         except BrokenPipeError:
             pass
-        ep = _read_endpoint(w, deadline)
-        if ep is None:
+        lines = _Lines(w)
+        line = lines.next(deadline)
+        if line is None or not line.startswith("endpoint "):
             try:
                 code = w.wait(2.0)
             except subprocess.TimeoutExpired:
@@ -374,28 +401,47 @@ def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
                             else f"did not open its zenoh session within {start_timeout:g} s"
                                  f"{_where_stuck(proc, w, logs[proc], run_id)}"),
                          groups[proc][0])
-        endpoints.append(ep)
+        endpoints.append(line.split(" ", 1)[1])
+        if on_line is not None:
+            threading.Thread(target=lines.pump, args=(lambda ln, p=proc: on_line(p, ln),),
+                             name=f"dataflow-lines-{proc}", daemon=True).start()
 
 
-def _read_endpoint(w: subprocess.Popen, deadline_ns: int) -> str | None:
-    """The ``endpoint tcp/...`` line a worker prints once its session listens (None if it died)."""
-    import select
-    buf = b""
-    while monotonic_ns() < deadline_ns:
-        left = max(0.0, (deadline_ns - monotonic_ns()) / 1e9)
-        ready, _, _ = select.select([w.stdout], [], [], min(left, 0.5))
-        if not ready:
-            if w.poll() is not None:
+class _Lines:
+    """The lines a worker prints on its stdout."""
+
+    def __init__(self, w: subprocess.Popen):
+        self.w = w
+        self.buf = b""
+        self.eof = False
+
+    def next(self, deadline_ns: int) -> str | None:
+        """The next line (None at the end of the pipe, or if the deadline passed first)."""
+        import select
+        while b"\n" not in self.buf:
+            left = (deadline_ns - monotonic_ns()) / 1e9
+            if self.eof or left <= 0:
                 return None
-            continue
-        chunk = os.read(w.stdout.fileno(), 4096)
-        if not chunk:
-            return None
-        buf += chunk
-        if b"\n" in buf:
-            line = buf.split(b"\n", 1)[0].decode()
-            return line.split(" ", 1)[1] if line.startswith("endpoint ") else None
-    return None
+            try:
+                ready, _, _ = select.select([self.w.stdout], [], [], min(left, 0.5))
+                chunk = os.read(self.w.stdout.fileno(), 4096) if ready else None
+            except (OSError, ValueError):   # closed meanwhile
+                chunk = b""
+            if chunk is None:
+                continue
+            if not chunk:
+                self.eof = True
+                return None
+            self.buf += chunk
+        line, self.buf = self.buf.split(b"\n", 1)
+        return line.decode(errors="replace").strip()
+
+    def pump(self, fn: Any) -> None:
+        """Hand every further line to ``fn`` until the worker closes its stdout."""
+        while not self.eof:
+            line = self.next(monotonic_ns() + 3_600_000_000_000)
+            if line is not None:
+                fn(line)
 
 
 def _where_stuck(proc: str, w: subprocess.Popen, log: Any, run_id: str, wait_s: float = 2.0) -> str:

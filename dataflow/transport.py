@@ -1,8 +1,9 @@
 """Zenoh session, key naming and the wire codec.
 
 Keys: ``dataflow/<run-id>/<component>/<port>`` for data, ``dataflow/<run-id>/_ctl/...`` for the
-run's control traffic, ``dataflow/<run-id>/_live/<process>/<component>`` and
-``dataflow/<run-id>/_ready/<process>`` for liveliness.  The run id keeps runs apart.
+run's control traffic, ``dataflow/<run-id>/_live/<process>/<component>`` and (workers that are
+clients of a host's router) ``dataflow/<run-id>/_ready/<process>`` for liveliness.  The run id
+keeps runs apart.
 
 A data payload is a 25-byte header (tick, t, seq, flag) followed by the message's bytes; a flag of
 0 is the "nothing this tick" marker, which carries no message.  Publishers are reliable with
@@ -15,10 +16,11 @@ import json
 import os
 import socket
 import struct
+import threading
 from typing import Any
 
 __all__ = ["data_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
-           "HEADER", "encode", "decode_header", "DecodeError"]
+           "wait_peers", "HEADER", "encode", "decode_header", "DecodeError"]
 
 HEADER = struct.Struct("<qqqB")
 _MARK = 0
@@ -83,11 +85,16 @@ def prepare_runtime_env(env: dict | None = None) -> dict:
 
 
 def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
-                 multicast: bool = False, lowlatency: bool = True, extra: dict[str, Any] | None = None,
-                 config_file: str | os.PathLike | None = None):
+                 multicast: bool = False, lowlatency: bool = True, gossip: bool | None = None,
+                 extra: dict[str, Any] | None = None, config_file: str | os.PathLike | None = None):
     """A zenoh Config: explicit endpoints, multicast scouting off, no scouting delay, no shared
     memory (our payloads are small and a killed process would leave segments behind), and the
-    low-latency unicast transport (it needs QoS off, and both ends must have it)."""
+    low-latency unicast transport (it needs QoS off, and both ends must have it).
+
+    ``gossip`` (default: off for peers, zenoh's default otherwise): our peers always dial every
+    peer they need explicitly (a full mesh on loopback), so gossip only adds duplicate connection
+    attempts and link-state messages, and zenoh 1.10's low-latency transport can deadlock a
+    session on them (see :func:`wait_peers`)."""
     prepare_runtime_env()
     import zenoh
     # a user's file (TLS certificates, user/password authentication, ...) is the base; the
@@ -95,6 +102,10 @@ def zenoh_config(*, mode: str = "peer", listen: list[str] | None = None, connect
     conf = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "true" if multicast else "false")
+    if gossip is None:
+        gossip = mode != "peer"
+    if not gossip:
+        conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("scouting/delay", "0")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
@@ -129,6 +140,31 @@ def open_listening(host: str = "127.0.0.1", connect: list[str] | None = None, at
         except Exception as exc:   # zenoh.ZError: the port was taken meanwhile
             last = exc
     raise RuntimeError(f"cannot listen on {host}: {last}")
+
+
+def wait_peers(session: Any, n: int, timeout: float) -> int:
+    """Wait until ``session`` has a transport to ``n`` peers (or ``timeout`` [s] passed); the
+    number it has.
+
+    With ``scouting/delay`` 0, a peer's open returns before its ``connect`` endpoints are
+    connected: zenoh dials them in the background.  Declaring meanwhile races zenoh's own set-up
+    of those transports, and zenoh 1.10.2 then deadlocks a session now and then, for good: the
+    thread that holds the routing lock (our declaration, or zenoh handling a link-state message)
+    sends on a low-latency link and waits, inside ``block_on``, for the tokio runtime, whose
+    threads are all blocked on that routing lock (a new transport, incoming declarations).  Seen
+    in gdb on a worker that never announced itself.  Declare only once the configured links are
+    up."""
+    import time
+    deadline = time.monotonic() + timeout
+    have = 0
+    while True:
+        try:
+            have = len(set(session.info.peers_zid()))
+        except Exception:   # pragma: no cover - a closing session
+            return have
+        if have >= n or time.monotonic() >= deadline:
+            return have
+        threading.Event().wait(0.001)
 
 
 def publisher(session: Any, key: str):

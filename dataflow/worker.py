@@ -25,7 +25,7 @@ from .executor import Executor, StepError
 from .graph import RECORDER, parse_graph
 from .runtime import RunError, build_nodes, start_components, _teardown
 from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening, open_session,
-                        publisher, ready_key)
+                        poll_tokens, publisher, ready_key, wait_peers)
 from .sample import Sample
 
 _Q = struct.Struct("<q")
@@ -86,11 +86,18 @@ class Worker:
     def open(self) -> None:
         s = self.spec
         if s.get("mode") == "client":   # behind the host's router: it routes for us
-            self.session, endpoint = open_session(mode="client", connect=s["connect"]), "client"
+            self.session, self.endpoint = open_session(mode="client", connect=s["connect"]), "client"
         else:
-            self.session, endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
-        sys.stdout.write(f"endpoint {endpoint}\n")
-        sys.stdout.flush()
+            self.session, self.endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
+            # the open returned before the links to the supervisor and the earlier workers are
+            # up; declaring while zenoh sets them up can deadlock it (transport.wait_peers)
+            timeout = float(s.get("start_timeout", 30.0))
+            have = wait_peers(self.session, len(s["connect"]), timeout)
+            if have < len(s["connect"]):
+                msg = (f"process {self.process!r} reached {have} of its {len(s['connect'])} peer(s) "
+                       f"within {timeout:g} s ({', '.join(s['connect'])})")
+                self.fail(None, msg)
+                raise RunError(msg)
         self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
         consumers = {}
         for c in self.graph.components.values():
@@ -301,21 +308,15 @@ class Worker:
                 return
 
     def run(self) -> int:
-        lt = None
+        lt = sup = None
         tokens = []
         try:
+            # Every declaration of this process, in one go, before it says where it listens: the
+            # supervisor starts the next worker (which dials this one) only then, so no zenoh
+            # declaration here overlaps another process's connection to this one.
             self.open()
-            if DISPATCH == "queue":
-                self._thread.start()
-            try:
-                start_components(self.nodes, self.set_up)
-            except RunError as exc:
-                self.fail(exc.component, str(exc))
-                raise
             liv = self.session.liveliness()
-            # tokens first, then the liveliness subscribers: no callback of ours runs while we
-            # declare (a worker now and then never got its tokens out with the other order)
-            for n in self.nodes:
+            for n in self.nodes:   # the tokens, then the liveliness subscribers
                 tokens.append(liv.declare_token(live_key(self.run_id, self.process, n.name)))
             sup = liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor, history=True)
             # ready once this process sees every component of the graph: their subscribers were
@@ -330,10 +331,17 @@ class Worker:
                 if everyone <= seen:
                     got_all.set()
             lt = liv.declare_subscriber(live_key(self.run_id, "*", "*"), on_live, history=True)
+            self._say(f"endpoint {self.endpoint}")
+            if DISPATCH == "queue":
+                self._thread.start()
+            try:   # set-up runs while the other workers start
+                start_components(self.nodes, self.set_up)
+            except RunError as exc:
+                self.fail(exc.component, str(exc))
+                raise
             timeout = float(self.spec.get("start_timeout", 30.0))
             from .clock import monotonic_ns
             deadline = monotonic_ns() + int(timeout * 1e9)
-            from .transport import poll_tokens
             polled = monotonic_ns()
             while not (got_all.is_set() or self.finished.is_set()) and monotonic_ns() < deadline:
                 got_all.wait(0.05)          # a failure or a stop while starting ends the wait too
@@ -350,11 +358,15 @@ class Worker:
                 missing = sorted(n for p, n in everyone - seen)
                 self.fail(None, f"process {self.process!r} never saw component(s) {', '.join(missing)}")
             else:
-                tokens.append(liv.declare_token(ready_key(self.run_id, self.process)))
+                # ready: told to the supervisor on the pipe (a declaration now would race the
+                # other workers' own); a client behind a router also says it with a token, for
+                # the clock host on another machine
+                if self.spec.get("mode") == "client":
+                    tokens.append(liv.declare_token(ready_key(self.run_id, self.process)))
+                self._say("ready")
             self.finished.wait()
             if self.drain and any(n.name == RECORDER for n in self.nodes):
                 self._drain()
-            sup.undeclare()
         except RunError:
             pass
         except BaseException as exc:
@@ -365,18 +377,25 @@ class Worker:
                 errs = _teardown(self.set_up)
             for e in errs:
                 sys.stderr.write(e + "\n")
-            try:
-                if lt is not None:
-                    lt.undeclare()
-                for tok in tokens:
-                    tok.undeclare()
-                if self.session is not None:   # zenoh's close can wait on a stuck link: bounded
-                    closer = threading.Thread(target=self.session.close, daemon=True)
-                    closer.start()
-                    closer.join(3.0)
-            except Exception:
-                pass
+            if self.session is not None:   # zenoh's close can wait on a stuck link: bounded
+                def close() -> None:
+                    try:
+                        for d in [lt, sup] + tokens:
+                            if d is not None:
+                                d.undeclare()
+                        self.session.close()
+                    except Exception:
+                        pass
+                closer = threading.Thread(target=close, daemon=True)
+                closer.start()
+                closer.join(3.0)
         return self.exit_code
+
+    @staticmethod
+    def _say(line: str) -> None:
+        """A line to the supervisor, on stdout."""
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
 
 
 def _watch_parent(w: Worker, ppid: int) -> None:
