@@ -310,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     print(f"{len(todo)} runs on {a.jobs} process(es) into {logdir}", file=sys.stderr)
     if a.jobs > 1:
-        with ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        import multiprocessing
+        with ProcessPoolExecutor(max_workers=a.jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
             ms = list(ex.map(run_case, todo, [logdir] * len(todo)))
     else:
         ms = [run_case(c, logdir) for c in todo]

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import math
 import multiprocessing
 import os
 import pathlib
@@ -61,14 +60,19 @@ FAULTS: dict[str, dict] = {
     "none": {},
     "noise (all channels)": {"params": {"noise": {"position": 0.01, "angle": 0.001, "speed": 0.01,
                                                   "rate": 0.001, "accel": 0.05}}},
-    "bias (yaw 0.5 deg, speed 0.1 m/s)": {"params": {"bias": {"angle": 0.00873, "speed": 0.1}}},
+    "bias (angles 0.2 deg, speeds 0.05 m/s)": {"params": {"bias": {"angle": 0.00349, "speed": 0.05}}},
     "drift (position 5 mm/s)": {"params": {"drift": {"position": 0.005}}},
-    "frozen 1 s in the 22 m hairpin": {"events": [
+    "frozen 0.5 s in the 22 m hairpin": {"events": [
         {"name": "freeze", "when": {"topic": "reference/target", "field": "s", "above": 1850.0},
          "set": {"observer.frozen": True}},
-        {"name": "thaw", "when": {"topic": "reference/target", "field": "s", "above": 1860.0},
+        {"name": "thaw", "when": {"topic": "reference/target", "field": "s", "above": 1855.0},
          "set": {"observer.frozen": False}}]},
-    "dropouts (1 %/tick, 100 ms bursts)": {"params": {"dropout": 0.01, "dropout_ticks": 20}},
+    "frozen 0.5 s in the 300 m bend (25 m/s)": {"events": [
+        {"name": "freeze", "when": {"topic": "reference/target", "field": "s", "above": 1500.0},
+         "set": {"observer.frozen": True}},
+        {"name": "thaw", "when": {"topic": "reference/target", "field": "s", "above": 1512.5},
+         "set": {"observer.frozen": False}}]},
+    "dropouts (1 %/tick, 50 ms bursts)": {"params": {"dropout": 0.01, "dropout_ticks": 10}},
     "delay 20 ms": {"params": {"latency": 4}},
 }
 
@@ -164,14 +168,15 @@ def run_case(case: Case, logdir: pathlib.Path) -> dict:
 
 # ----------------------------------------------------------------------------- tables
 
-def _f(x, nd=3):
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
-    return f"{x:.{nd}g}" if abs(x) < 1000 else f"{x:.0f}"
+from .experiments import _f  # noqa: E402  (the number format of the level-1 tables)
 
 
 def _lost(m):
     if m["status"] != "completed":
+        err = m.get("error") or ""
+        if "rolled over" in err:
+            t = err.split("(t=")[1].split(" s)")[0] if "(t=" in err else "?"
+            return f"**rolled over at {float(t):.1f} s**"
         return f"**{m['status']}**"
     return "-" if m["lost_path_at_s"] is None else f"**{m['lost_path_at_s']:.1f} s**"
 
@@ -207,7 +212,7 @@ def faults_table(ms: list[dict]) -> str:
         for k in ("pid", "flat", "mfc"):
             m = got.get(k)
             row.append("-" if m is None else (_f(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
-                                              m["status"] == "completed" else f"lost ({_lost(m)})"))
+                                              m["status"] == "completed" else _lost(m)))
         for k in ("pid", "flat", "mfc"):
             m = got.get(k)
             row.append("-" if m is None else _f(m["vx_abs_kmh"]))

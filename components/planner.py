@@ -22,7 +22,8 @@ k it is at arc length s_k with speed v_k, and
     v_{k+1} = max(v_k + a_k Ts, 0),   s_{k+1} = s_k + (v_k + v_{k+1}) Ts / 2
 
 with a_acc = min(ax_accel, accel_grip mu g) and a_emg = max(a_brk, emergency_grip mu g) (what it
-may brake when a limit is heard late).  T_l looks ahead by what the jerk-limited onset of
+may brake when a limit is heard late or the friction drops: within the friction ellipse,
+sqrt(a_emg^2 - a_y^2), and at least 0.1 mu g).  T_l looks ahead by what the jerk-limited onset of
 braking from the current acceleration loses.  ``grip`` 0.5 and ``brake_grip`` 0.4 keep the combined
 demand (about 0.64 mu g at most) inside this plant's effective grip of about 0.82 mu g: a run at
 mu = 0.5 or 0.3 asks for no more grip than the road has.  At mu = 1 the profile is the reference
@@ -116,6 +117,7 @@ class SpeedPlanner(Component):
         self.a_brk = min(prof["ax_brake"], p.brake_grip * mu_g)
         self.a_acc = min(prof["ax_accel"], p.accel_grip * mu_g)
         self.a_emg = max(self.a_brk, p.emergency_grip * mu_g)
+        self.a_floor = 0.1 * mu_g    # the least braking it may ask for over the envelope
         v_max = p.v_max or prof["v_max"]
         with np.errstate(divide="ignore"):
             self._v_curv = np.minimum(v_max, np.sqrt(self.a_lat / np.maximum(np.abs(self._kappa), 1e-12)))
@@ -194,8 +196,11 @@ class SpeedPlanner(Component):
         if v <= v_env:    # under the envelope: close the gap, as fast as the road allows, and
             # no faster than the jerk limit can bring the acceleration back to 0 by the envelope
             a_free = min((v_env - v) / ts, a_up, math.sqrt(2.0 * jerk * (v_env - v)))
-        else:             # over it (the jerk-limited onset, a late limit): brake and close the gap
-            a_free = max(-self.a_brk - self.params.catch_up * (v - v_env), -self.a_emg)
+        else:             # over it (the jerk-limited onset, a late limit): brake and close the gap,
+            # within what the friction ellipse leaves beside the bend's lateral acceleration
+            ay = kappa * v * v
+            a_max = max(math.sqrt(max(self.a_emg ** 2 - ay * ay, 0.0)), self.a_floor)
+            a_free = max(-self.a_brk - self.params.catch_up * (v - v_env), -a_max)
         da = self.params.jerk * ts
         a = min(max(a_free, self.a - da), self.a + da)
         v_next = max(v + a * ts, 0.0)

@@ -32,7 +32,9 @@ components:
     process: sim
   estimator:
     type: components.estimator:AlgebraicEstimator
-    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
+    # tau_lat 50 ms at level 2 (15 ms, level 1's noise-free optimum, gives 0.27 m here and a car
+    # that rolls over after small sensor biases; docs/results.md)
+    params: {tau_long: 0.025, tau_lat: 0.05, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
     inputs:
       measured: observer/state
       desired: reference/target

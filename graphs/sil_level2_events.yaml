@@ -1,5 +1,5 @@
 # graphs/sil_level2.yaml with pro-SiVIC's events mechanism: the scene changes during the run.
-#   rain      at 800 m: the road's friction drops to 0.6 and the planner is told so;
+#   rain      at 680 m: the road's friction drops to 0.6 and the planner is told so;
 #   obstacle  at 1300 m: an obstacle appears 90 m ahead of the reference, which stops 5 m short;
 #   cleared   at 105 s: the road is clear again and the reference drives on;
 #   heavier   at 2300 m: the car's mass goes from 1600 to 1900 kg (a trailer, passengers).
@@ -19,7 +19,7 @@ record: {topics: ["*"], process: control}
 report: components.report:report
 events:
   - name: rain
-    when: {topic: reference/target, field: s, above: 800.0}
+    when: {topic: reference/target, field: s, above: 680.0}
     set: {vehicle.mu: 0.6, reference.mu: 0.6}
   - name: obstacle
     when: {topic: reference/target, field: s, above: 1300.0}
@@ -53,7 +53,9 @@ components:
     process: sim
   estimator:
     type: components.estimator:AlgebraicEstimator
-    params: {tau_long: 0.025, tau_lat: 0.015, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
+    # tau_lat 50 ms at level 2 (15 ms, level 1's noise-free optimum, gives 0.27 m here and a car
+    # that rolls over after small sensor biases; docs/results.md)
+    params: {tau_long: 0.025, tau_lat: 0.05, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
     inputs:
       measured: observer/state
       desired: reference/target
