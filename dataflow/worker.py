@@ -1,7 +1,9 @@
 """A worker process: hosts the components of one placement group.
 
 Started by the supervisor as ``python -m dataflow.worker --run-id ID --process NAME
---components a,b`` (so ``ps`` shows what it runs), with its spec as JSON on stdin.  It executes
+--components a,b`` (so ``ps`` shows what it runs), with its spec as JSON on stdin; it prints
+``endpoint tcp/...`` on stdout once its session is connected and declared, then ``ready`` once it
+sees every component of the graph.  SIGUSR1 dumps its threads' stacks to stderr.  It executes
 inside zenoh's callbacks: a sample or a horizon update arrives, the ready steps run at once and
 publish, so a hop costs one delivery and no thread hand-off.  Any exception is caught (zenoh would
 print and swallow it), reported on ``_ctl/error`` and ends the run.
