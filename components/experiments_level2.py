@@ -52,7 +52,10 @@ CONTROLLERS = {
     "mfc": None,   # the graph's own (components.controllers:ModelFreeController, with the estimator)
     "pid": {"type": "components.controllers:PIDController"},
     "flat": {"type": "components.controllers:FlatnessController"},
+    # level 1's noise-robust PID variant: the lateral derivative from the measured velocities
+    "pid_kin": {"type": "components.controllers:PIDController", "params": {"lateral": {"derivative": "kinematic"}}},
 }
+FAULT_KINDS = ("pid", "pid_kin", "flat", "mfc")
 
 #: Observer faults (components/observer.py), at mu = 1 with the planner.  Graph ``events:`` switch
 #: the timed ones inside the 22 m hairpin (arc length 1853-1876 m).
@@ -131,7 +134,7 @@ def cases(groups: set[str]) -> list[Case]:
                     out.append(Case(f"{ref}_{k}_mu{mu:g}", k, "main", ref, mu))
     if "faults" in groups:
         for i, f in enumerate(FAULTS):
-            for k in ("pid", "flat", "mfc"):
+            for k in FAULT_KINDS:
                 out.append(Case(f"fault{i}_{k}", k, "faults", fault=f))
     if "events" in groups:
         for k in ("pid", "flat", "mfc"):
@@ -181,7 +184,7 @@ def _lost(m):
     return "-" if m["lost_path_at_s"] is None else f"**{m['lost_path_at_s']:.1f} s**"
 
 
-NAMES = {"pid": "PID", "flat": "flatness", "mfc": "MFC"}
+NAMES = {"pid": "PID", "pid_kin": "PID (kin. D)", "flat": "flatness", "mfc": "MFC"}
 
 
 def main_table(ms: list[dict]) -> str:
@@ -203,17 +206,17 @@ def main_table(ms: list[dict]) -> str:
 
 
 def faults_table(ms: list[dict]) -> str:
-    cols = ["observer fault"] + [f"{NAMES[k]} max e_y m" for k in ("pid", "flat", "mfc")] + \
-           [f"{NAMES[k]} V_x km/h" for k in ("pid", "flat", "mfc")]
+    cols = ["observer fault"] + [f"{NAMES[k]} max e_y m" for k in FAULT_KINDS] + \
+           [f"{NAMES[k]} V_x km/h" for k in FAULT_KINDS]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for f in FAULTS:
         row = [f]
         got = {m["kind"]: m for m in ms if m["group"] == "faults" and m["fault"] == f}
-        for k in ("pid", "flat", "mfc"):
+        for k in FAULT_KINDS:
             m = got.get(k)
             row.append("-" if m is None else (_f(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
                                               m["status"] == "completed" else _lost(m)))
-        for k in ("pid", "flat", "mfc"):
+        for k in FAULT_KINDS:
             m = got.get(k)
             row.append("-" if m is None else _f(m["vx_abs_kmh"]))
         lines.append("| " + " | ".join(row) + " |")
@@ -253,7 +256,7 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
 
     figdir.mkdir(parents=True, exist_ok=True)
     paths = []
-    colors = {"pid": "tab:orange", "flat": "tab:green", "mfc": "tab:blue"}
+    colors = {"pid": "tab:orange", "pid_kin": "tab:red", "flat": "tab:green", "mfc": "tab:blue"}
     main = [m for m in ms if m["group"] == "main"]
     if main:
         tr = load_track(ROOT / "data" / "satory_routiere.yaml", ds=1.0)
@@ -321,16 +324,16 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
     if faults:
         fig, ax = plt.subplots(figsize=(9, 3.8))
         names = list(FAULTS)
-        w = 0.27
-        for i, k in enumerate(("pid", "flat", "mfc")):
+        w = 0.2
+        for i, k in enumerate(FAULT_KINDS):
             vals = []
             for f in names:
                 m = next((m for m in faults if m["fault"] == f and m["kind"] == k), None)
                 vals.append(np.nan if m is None else min(m["lat_abs_m"], 3.0))
-            ax.bar(np.arange(len(names)) + (i - 1) * w, vals, w, color=colors[k], label=NAMES[k])
+            ax.bar(np.arange(len(names)) + (i - 1.5) * w, vals, w, color=colors[k], label=NAMES[k])
         ax.set_xticks(np.arange(len(names)))
         ax.set_xticklabels([n.split(" (")[0] for n in names], fontsize=8, rotation=15)
-        ax.set_ylabel("max |e_y| [m] (clipped at 3)")
+        ax.set_ylabel("max |e_y| [m] (clipped at 3; rolled over: up to the roll-over)")
         ax.set_title("Level 2, mu = 1: lateral error under observer faults", fontsize=9)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")

@@ -153,7 +153,7 @@ def test_every_level2_experiment_case_is_a_valid_graph():
     from components.experiments_level2 import GRAPH, cases, graph_text
     from dataflow.graph import parse_graph
     todo = cases({"main", "faults", "events"})
-    assert len(todo) == 18 + 3 * 8 + 3
+    assert len(todo) == 18 + 4 * 8 + 3
     for c in todo:
         g = parse_graph(graph_text(c), file=c.name, base_dir=GRAPH.parent)
         comps = g.components
@@ -163,3 +163,5 @@ def test_every_level2_experiment_case_is_a_valid_graph():
             if c.ref == "planner":
                 assert comps["reference"].params.mu == c.mu
         assert ("estimator" in comps) == (c.kind == "mfc")
+        if c.kind == "pid_kin":
+            assert comps["controller"].params.lateral.derivative == "kinematic"
