@@ -87,10 +87,18 @@ class Worker:
     # ----- zenoh wiring ------------------------------------------------------------------------
     def open(self) -> None:
         s = self.spec
+        # on a host with a zenoh config file (TLS, user/password authentication), every session of
+        # that host uses it: the host's router then accepts its own workers as it accepts the others
+        cfg = None
+        if self.graph.hosts:
+            hs = self.graph.hosts.get(self.graph.host_of(self.process) or "")
+            cfg = hs.zenoh_config if hs else None
         if s.get("mode") == "client":   # behind the host's router: it routes for us
-            self.session, self.endpoint = open_session(mode="client", connect=s["connect"]), "client"
+            self.session = open_session(mode="client", connect=s["connect"], config_file=cfg)
+            self.endpoint = "client"
         else:
-            self.session, self.endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"])
+            self.session, self.endpoint = open_listening(s.get("host", "127.0.0.1"), s["connect"],
+                                                         config_file=cfg)
             # the open returned before the links to the supervisor and the earlier workers are
             # up; declaring while zenoh sets them up can deadlock it (transport.wait_peers)
             timeout = float(s.get("start_timeout", 30.0))
