@@ -83,7 +83,12 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
                         tick_timeout=getattr(args, "tick_timeout", None))
     if host is not None and host != g.clock_host:
         if res.status == "completed":
-            print(f"host {host}: run {res.run_id} completed")
+            mine = sum(res.overruns_by_component.values())
+            over = f"; overruns {res.overruns} in the run, {mine} last to finish on this host"
+            if res.overruns_by_component:
+                over += " (" + ", ".join(f"{k} {n}" for k, n in res.overruns_by_component.items()) + ")"
+            print(f"host {host}: run {res.run_id} completed: {res.ticks} ticks, {res.sim_time_s:.3f} s "
+                  f"simulated{over if res.overruns or mine else ''}")
             return EXIT_OK
         print(f"error: host {host}: run {res.run_id} {res.status}: {res.error}", file=sys.stderr)
         return EXIT_FAILED

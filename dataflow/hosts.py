@@ -124,8 +124,12 @@ def follow(graph: Graph, host: str, *, record_path: pathlib.Path | None, run_id:
         codes = [w.returncode for w in workers.values()]
         if status == "completed" and any(c not in (0, None) for c in codes):
             status, error = "failed", f"a worker on host {host!r} exited with status {codes}"
-        return RunResult(run_id, status, 0, 0.0, (monotonic_ns() - t0) / 1e9, record_path, error=error,
-                         processes=len(local))
+        summ = (state["stop"] or {}).get("summary") or {}   # the clock host's account of the run
+        by = {k: v for k, v in (summ.get("overruns_by_component") or {}).items() if k.endswith(f"@{host}")}
+        return RunResult(run_id, status, int(summ.get("ticks", 0)), float(summ.get("sim_time_s", 0.0)),
+                         (monotonic_ns() - t0) / 1e9, record_path, error=error, processes=len(local),
+                         overruns=int(summ.get("overruns", 0)), worst_overrun_ms=float(summ.get("worst_overrun_ms", 0.0)),
+                         overruns_by_component=by)
     finally:
         for s in subs:
             try:

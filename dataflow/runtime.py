@@ -55,7 +55,8 @@ class RunResult:
     def summary(self) -> dict[str, Any]:
         return {"status": self.status, "ticks": self.ticks, "sim_time_s": self.sim_time_s,
                 "wall_s": round(self.wall_s, 6), "overruns": self.overruns,
-                "worst_overrun_ms": round(self.worst_overrun_ms, 3), "error": self.error}
+                "worst_overrun_ms": round(self.worst_overrun_ms, 3), "error": self.error,
+                "overruns_by_component": dict(self.overruns_by_component)}
 
 
 def new_run_id() -> str:

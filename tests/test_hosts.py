@@ -76,8 +76,28 @@ def test_two_hosts_peer_to_peer_give_the_single_process_log(tmp_path):
     a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
     (ca, oa, ea), (cb, ob, eb) = finish(a, b)
     assert (ca, cb) == (0, 0), (ea, eb)
-    assert "completed" in oa and "host ctl: run" in ob
+    assert "completed" in oa and "host ctl: run" in ob and "completed: 800 ticks, 4.000 s simulated" in ob
     assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+
+
+def test_realtime_overruns_are_reported_on_every_host_per_component(tmp_path):
+    import re
+    port = free_port()
+    g = write_graph(tmp_path, f"{{listen: [tcp/127.0.0.1:{port}]}}", f"{{connect: [tcp/127.0.0.1:{port}]}}",
+                    duration="0.5s")
+    # paced 10000x faster than the wall clock: nearly every tick overruns its deadline
+    extra = ("--mode", "realtime", "--speed", "10000", "--no-record")
+    b = start("run", str(g), "--host", "ctl", *extra, cwd=tmp_path)
+    a = start("run", str(g), "--host", "sim", *extra, cwd=tmp_path)
+    (ca, oa, ea), (cb, ob, eb) = finish(a, b)
+    assert (ca, cb) == (0, 0), (ea, eb)
+    total = int(re.search(r"(\d+) overrun\(s\)", oa).group(1))
+    assert total > 10
+    # the clock host lists every overrun by the last group to finish, with its host
+    blamed = dict((k, int(n)) for k, n in re.findall(r"([a-z,]+@[a-z]+) (\d+)", oa))
+    assert sum(blamed.values()) == total and set(blamed) <= {"setpoint@sim", "plant@sim", "controller@ctl"}
+    # the other host reports the run's count and its own share, per component
+    assert f"overruns {total} in the run, {blamed.get('controller@ctl', 0)} last to finish on this host" in ob
 
 
 def test_two_hosts_meet_through_dataflow_router(tmp_path):
