@@ -40,7 +40,7 @@ components:
     type: components.beacons:Beacons
     params: {track: ../data/satory_routiere.yaml}
     inputs: {state: {from: observer/state, delay: 1}}
-    process: sim
+    process: control                  # beside the planner: only the observer's state crosses
   vehicle:
     type: components.vehicle_mb:VehicleMB
     params: {mu: 1.0, vx0: 25.0}
