@@ -111,6 +111,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .vehicle_model import _limit  # the actuator's range and rate limit: level 1's, shared
+
 __all__ = [
     "library_params", "params_array", "initial_state", "static_attitude", "library_derivative", "mb_derivative",
     "mb_step", "vehicle_outputs", "outputs_of", "wheel_stiffness_rate", "NX", "NX_MODEL",
@@ -776,20 +778,6 @@ def wheel_stiffness_rate(x, p):
         if li > lam:
             lam = li
     return lam
-
-
-@njit(cache=True)
-def _limit(cmd, prev, lo, hi, rate_dt):
-    if cmd > hi:
-        cmd = hi
-    elif cmd < lo:
-        cmd = lo
-    d = cmd - prev
-    if d > rate_dt:
-        d = rate_dt
-    elif d < -rate_dt:
-        d = -rate_dt
-    return prev + d
 
 
 @njit(cache=True)
