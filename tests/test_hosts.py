@@ -261,24 +261,39 @@ def _certs(d):
     (d / "cli.json5").write_text('{transport: {link: {tls: {root_ca_certificate: "%s"}}}}' % (d / "ca.pem"))
 
 
-def test_two_hosts_over_tls_with_the_graphs_zenoh_config_files(tmp_path):
-    _certs(tmp_path)
-    port = free_port()
-    g = write_graph(tmp_path, f"{{listen: [tls/localhost:{port}], zenoh_config: srv.json5}}",
-                    f"{{connect: [tls/localhost:{port}], zenoh_config: cli.json5}}")
+def _secured_pair(tmp_path, ep, srv, cli, bad):
+    """Two hosts whose sessions use zenoh config files: they meet and give the single-process log;
+    with ``bad`` for the second host's config (None: no file) it cannot join, and the clock host
+    gives up naming what never came."""
+    side = lambda conf: f", zenoh_config: {conf}" if conf else ""   # noqa: E731
+    g = write_graph(tmp_path, f"{{listen: [{ep}]{side(srv)}}}", f"{{connect: [{ep}]{side(cli)}}}")
     b = start("run", str(g), "--host", "ctl", cwd=tmp_path)
     a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
     (ca, _, ea), (cb, _, eb) = finish(a, b)
     assert (ca, cb) == (0, 0), (ea, eb)
     assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
-    # a host without the CA cannot join: the clock host gives up naming what never came
-    g2 = write_graph(tmp_path, f"{{listen: [tls/localhost:{port}], zenoh_config: srv.json5}}",
-                     f"{{connect: [tls/localhost:{port}]}}")
+    g2 = write_graph(tmp_path, f"{{listen: [{ep}]{side(srv)}}}", f"{{connect: [{ep}]{side(bad)}}}")
     b = start("run", str(g2), "--host", "ctl", "--start-timeout", "3", cwd=tmp_path)
     a = start("run", str(g2), "--host", "sim", "--start-timeout", "3", "--no-record", cwd=tmp_path)
     (ca, _, ea), (cb, _, eb) = finish(a, b)
-    assert ca == 1 and "controller (on host(s) ctl) did not announce themselves" in ea
+    assert ca == 1 and "controller (on host(s) ctl) did not announce themselves" in ea, ea
     assert cb == 1
+
+
+def test_two_hosts_over_tls_with_the_graphs_zenoh_config_files(tmp_path):
+    _certs(tmp_path)
+    # without the CA, the second host cannot join
+    _secured_pair(tmp_path, f"tls/localhost:{free_port()}", "srv.json5", "cli.json5", None)
+
+
+def test_two_hosts_with_user_password_authentication(tmp_path):
+    """transport.auth.usrpwd through the hosts' zenoh_config; a wrong password is refused."""
+    users = tmp_path / "users.txt"
+    users.write_text("ctl:s3cret\nsim:other\n")
+    for name, user, pw in (("srv", "sim", "other"), ("cli", "ctl", "s3cret"), ("bad", "ctl", "wrong")):
+        (tmp_path / f"{name}.json5").write_text(
+            '{transport: {auth: {usrpwd: {user: "%s", password: "%s", dictionary_file: "%s"}}}}' % (user, pw, users))
+    _secured_pair(tmp_path, f"tcp/127.0.0.1:{free_port()}", "srv.json5", "cli.json5", "bad.json5")
 
 
 def _netns_pair():
