@@ -14,7 +14,9 @@ Groups:
 - ``main``: PID / flatness / MFC at mu = 1, 0.5, 0.3 (the paper's three frictions for this stage),
   each with the friction-aware planner (told the road's mu) and with the reference rebuilt from
   the drive recorded at mu = 1 (``data/satory_drive.mcap``), side by side;
-- ``faults``: the three controllers at mu = 1 (planner) through each observer fault;
+- ``faults``: the controllers at mu = 1 (planner) through each observer fault, with the path's
+  geometry at the desired point s_d(t) (the paper's) and at the point nearest the car
+  (``geometry: car``: e_y is then the cross-track error);
 - ``events``: ``graphs/sil_level2_events.yaml`` (rain, an obstacle, a heavier car) per controller.
 """
 
@@ -88,6 +90,7 @@ class Case:
     ref: str = "planner"        # planner | recorded
     mu: float = 1.0
     fault: str = "none"
+    geometry: str = "time"      # the planner's geometry: time (the paper's) | car (cross-track)
     info: dict = field(default_factory=dict, compare=False, hash=False)
 
 
@@ -117,6 +120,8 @@ def graph_text(case: Case) -> str:
                                                                  "desired": ctl["inputs"]["desired"]},
                                "process": ctl["process"]}
         del comps["estimator"]
+    if case.geometry != "time":
+        comps["reference"]["params"]["geometry"] = case.geometry
     fault = FAULTS[case.fault]
     if fault.get("params"):
         comps["observer"]["params"] = copy.deepcopy(fault["params"])
@@ -133,9 +138,11 @@ def cases(groups: set[str]) -> list[Case]:
                 for k in ("pid", "flat", "mfc"):
                     out.append(Case(f"{ref}_{k}_mu{mu:g}", k, "main", ref, mu))
     if "faults" in groups:
-        for i, f in enumerate(FAULTS):
-            for k in FAULT_KINDS:
-                out.append(Case(f"fault{i}_{k}", k, "faults", fault=f))
+        for geo in ("time", "car"):
+            for i, f in enumerate(FAULTS):
+                for k in FAULT_KINDS:
+                    out.append(Case(f"fault{i}_{k}" + ("_car" if geo == "car" else ""), k, "faults", fault=f,
+                                    geometry=geo))
     if "events" in groups:
         for k in ("pid", "flat", "mfc"):
             out.append(Case(f"events_{k}", k, "events"))
@@ -163,7 +170,8 @@ def run_case(case: Case, logdir: pathlib.Path) -> dict:
     res = run_single(g, record_path=log, progress=False)
     run = load_run(log)
     m = metrics(run)
-    m.update(case=case.name, group=case.group, ref=case.ref, fault=case.fault, status=res.status,
+    m.update(case=case.name, group=case.group, ref=case.ref, fault=case.fault, geometry=case.geometry,
+             status=res.status,
              error=res.error, wall_s=round(time.perf_counter() - t0, 2), sharp_m=sharp_curve_error(run),
              vmean_kmh=float(np.mean(run.veh["vx"])) * 3.6, mu=case.mu, kind=case.kind)
     return m
@@ -205,13 +213,14 @@ def main_table(ms: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def faults_table(ms: list[dict]) -> str:
+def faults_table(ms: list[dict], geometry: str = "time") -> str:
     cols = ["observer fault"] + [f"{NAMES[k]} max e_y m" for k in FAULT_KINDS] + \
            [f"{NAMES[k]} V_x km/h" for k in FAULT_KINDS]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for f in FAULTS:
         row = [f]
-        got = {m["kind"]: m for m in ms if m["group"] == "faults" and m["fault"] == f}
+        got = {m["kind"]: m for m in ms if m["group"] == "faults" and m["fault"] == f
+               and m.get("geometry", "time") == geometry}
         for k in FAULT_KINDS:
             m = got.get(k)
             row.append("-" if m is None else (_f(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
@@ -239,6 +248,8 @@ def tables(ms: list[dict]) -> str:
         parts += ["## Level 2: maximum absolute errors over a lap", "", main_table(ms), ""]
     if any(m["group"] == "faults" for m in ms):
         parts += ["## Level 2: observer faults (mu = 1, planner)", "", faults_table(ms), ""]
+        parts += ["## Level 2: observer faults, e_y as the cross-track error (planner geometry: car)", "",
+                  faults_table(ms, "car"), ""]
     if any(m["group"] == "events" for m in ms):
         parts += ["## Level 2: the events run", "", events_table(ms), ""]
     return "\n".join(parts)
@@ -322,21 +333,26 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
         paths.append(p)
     faults = [m for m in ms if m["group"] == "faults"]
     if faults:
-        fig, ax = plt.subplots(figsize=(9, 3.8))
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
         names = list(FAULTS)
         w = 0.2
-        for i, k in enumerate(FAULT_KINDS):
-            vals = []
-            for f in names:
-                m = next((m for m in faults if m["fault"] == f and m["kind"] == k), None)
-                vals.append(np.nan if m is None else min(m["lat_abs_m"], 3.0))
-            ax.bar(np.arange(len(names)) + (i - 1.5) * w, vals, w, color=colors[k], label=NAMES[k])
-        ax.set_xticks(np.arange(len(names)))
-        ax.set_xticklabels([n.split(" (")[0] for n in names], fontsize=8, rotation=15)
-        ax.set_ylabel("max |e_y| [m] (clipped at 3; rolled over: up to the roll-over)")
-        ax.set_title("Level 2, mu = 1: lateral error under observer faults", fontsize=9)
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3, axis="y")
+        for ax, geo, title in zip(axes, ("time", "car"),
+                                  ("e_y against the desired point s_d(t) (the paper's)",
+                                   "e_y as the cross-track error (planner geometry: car)")):
+            for i, k in enumerate(FAULT_KINDS):
+                vals = []
+                for f in names:
+                    m = next((m for m in faults if m["fault"] == f and m["kind"] == k
+                              and m.get("geometry", "time") == geo), None)
+                    bad = m is not None and (m["status"] != "completed" or m["lost_path_at_s"] is not None)
+                    vals.append(np.nan if m is None else (3.0 if bad else min(m["lat_abs_m"], 3.0)))
+                ax.bar(np.arange(len(names)) + (i - 1.5) * w, vals, w, color=colors[k], label=NAMES[k])
+            ax.set_ylabel("max |e_y| [m]\n(3: rolled over / lost)")
+            ax.set_title(f"Level 2, mu = 1, observer faults: {title}", fontsize=9)
+            ax.grid(alpha=0.3, axis="y")
+        axes[1].set_xticks(np.arange(len(names)))
+        axes[1].set_xticklabels([n.split(" (")[0] for n in names], fontsize=8, rotation=15)
+        axes[0].legend(fontsize=8, ncol=4)
         fig.tight_layout()
         p = figdir / "level2_faults.png"
         fig.savefig(p, dpi=dpi)

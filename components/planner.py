@@ -34,6 +34,9 @@ r = kappa v, dr = kappa' v^2 + kappa dv.  The lateral speed (for the flatness co
 linear bicycle's in steady cornering, V_y = r (L_r - m L_f V^2 / (L C_r)), with its time
 derivative; the second derivatives of V_y and r are left at 0.  ``yaw_rec`` (the yaw the reports
 compare with) is the path's heading minus that sideslip.
+With ``geometry: car`` the path's geometry is taken at the point nearest to the measured car
+(``measured``) instead of at s_d: e_y becomes the cross-track error, so a car that lags the
+desired point (a biased speed sensor, a stop) is not steered towards a point ahead of it.
 Tunable during a run (``events:``): ``mu`` (told a new friction), ``stop_ahead`` (an obstacle
 appears that many metres ahead of the desired point: stop ``stop_margin`` before it; 0 clears it).
 """
@@ -46,9 +49,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from typing import Literal
+
 from dataflow import Component, Input, Output
 
 from .beacons import SpeedLimit
+from .msgs import VehicleState
 from .reference import Reference
 from .track import G, load_track
 
@@ -83,6 +89,11 @@ class SpeedPlanner(Component):
         nominal_lr: float = 1.60       # [m]
         nominal_cr: float = 1.2e5      # [N/rad] rear axle cornering stiffness
         ds: float = 0.25             # [m] planning grid
+        # where the path's geometry (x, y, heading, curvature) is taken: "time", the paper's way, at
+        # the desired point s_d(t); "car", at the point of the path nearest to the measured car, so
+        # that e_y is the cross-track error whatever the car's lag along the path (the speed
+        # reference still comes from s_d(t))
+        geometry: Literal["time", "car"] = "time"
 
         def __post_init__(self):
             for k in ("mu", "grip", "brake_grip", "accel_grip", "emergency_grip", "horizon", "ds", "jerk"):
@@ -95,6 +106,7 @@ class SpeedPlanner(Component):
     tunable = frozenset({"mu", "stop_ahead", "v_max", "grip"})
 
     limits = Input(SpeedLimit, "fifo", doc="what the road-side beacons broadcast (Beacons)")
+    measured = Input(VehicleState, doc="the observer's state (used with geometry: car)")
     target = Output(Reference)
 
     def setup(self) -> None:
@@ -134,6 +146,7 @@ class SpeedPlanner(Component):
         self.s_stop = self.s + p.stop_ahead - p.stop_margin if p.stop_ahead > 0 else None
         self._ts = self.period_ns * 1e-9
         self.a = 0.0
+        self.s_car: float | None = None
 
     def on_params(self, old) -> None:
         p = self.params
@@ -211,6 +224,18 @@ class SpeedPlanner(Component):
         gain = self._lr - self._k_us * v * v          # V_y = r (L_r - m L_f V^2 / (L C_r))
         vy = r_d * gain
         dvy = dr_d * gain - 2.0 * self._k_us * r_d * v * dv
+        if self.params.geometry == "car" and inputs.measured is not None:
+            m = inputs.measured.value
+            s0 = self.track.nearest(m.x, m.y, self.s_car if self.s_car is not None else s)
+            for _ in range(2):   # refine the grid point: Newton steps on the tangent's projection
+                x0, y0, p0, _, _ = self.geometry(s0)
+                s0 += (m.x - x0) * math.cos(p0) + (m.y - y0) * math.sin(p0)
+            self.s_car = s0
+            x, y, psi, kappa, dkappa = self.geometry(s0)
+            r_d = kappa * v
+            dr_d = dkappa * v * v + kappa * dv
+            vy = r_d * gain
+            dvy = dr_d * gain - 2.0 * self._k_us * r_d * v * dv
         ref = Reference(s=s, x=x, y=y, psi=psi, kappa=kappa, dpsi=r_d, v=v, dv=dv, dv_lead=dv,
                         ax=dv, ay=kappa * v * v, vy=vy, dvy=dvy, r=r_d, dr=dr_d,
                         x_rec=x, y_rec=y, yaw_rec=psi - math.atan2(vy, v) if v > 0.5 else psi, valid=True)

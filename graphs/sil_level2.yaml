@@ -13,7 +13,7 @@ components:
   reference:
     type: components.planner:SpeedPlanner
     params: {track: ../data/satory_routiere.yaml, mu: 1.0, v0: 25.0}   # told mu: the road's, by default
-    inputs: {limits: beacons/limit}
+    inputs: {limits: beacons/limit, measured: observer/state}   # measured: for geometry: car
     process: control
   beacons:
     type: components.beacons:Beacons

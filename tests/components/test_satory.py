@@ -153,7 +153,7 @@ def test_every_level2_experiment_case_is_a_valid_graph():
     from components.experiments_level2 import GRAPH, cases, graph_text
     from dataflow.graph import parse_graph
     todo = cases({"main", "faults", "events"})
-    assert len(todo) == 18 + 4 * 8 + 3
+    assert len(todo) == 18 + 2 * 4 * 8 + 3
     for c in todo:
         g = parse_graph(graph_text(c), file=c.name, base_dir=GRAPH.parent)
         comps = g.components
@@ -165,3 +165,21 @@ def test_every_level2_experiment_case_is_a_valid_graph():
         assert ("estimator" in comps) == (c.kind == "mfc")
         if c.kind == "pid_kin":
             assert comps["controller"].params.lateral.derivative == "kinematic"
+
+
+def test_geometry_car_puts_the_path_point_at_the_car_so_e_y_is_the_cross_track_error(track):
+    from components.control import errors_of
+    h = Harness(SpeedPlanner, {"track": str(SATORY), "v0": 20.0, "s0": 440.0, "geometry": "car"})
+    # the car lags the desired point by 10 m in the 25 m bend (s 435-464), 0.3 m left of the path
+    s_car = 440.0 - 10.0
+    psi = float(track.psi_at(s_car))
+    car = VehicleState(x=float(track.X(s_car)) - 0.3 * math.sin(psi), y=float(track.Y(s_car)) + 0.3 * math.cos(psi),
+                       yaw=psi, vx=20.0)
+    ref = h.step(limits=[], measured=car)["target"]
+    assert ref.s == 440.0                                     # the speed reference runs on s_d(t)
+    assert h.component.s_car == pytest.approx(s_car, abs=2e-3)
+    assert errors_of(car, ref).e_y == pytest.approx(0.3, abs=2e-3)
+    # the paper's geometry measures against the desired point 10 m ahead in the bend
+    h2 = Harness(SpeedPlanner, {"track": str(SATORY), "v0": 20.0, "s0": 440.0})
+    ref2 = h2.step(limits=[], measured=car)["target"]
+    assert abs(errors_of(car, ref2).e_y - 0.3) > 0.5
