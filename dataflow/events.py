@@ -91,7 +91,6 @@ class EventSource(Component):
 
     @classmethod
     def ports_for(cls, params: "EventSource.Params"):
-        from .message import message_type_by_name  # noqa: F401  (types are resolved by the loader)
         ins = {f"when_{e.name}": Input(None, "latest") for e in params.schedule if e.topic}
         outs = {e.name: Output(Event) for e in params.schedule}
         return ins, outs
