@@ -5,7 +5,7 @@ crosses a threshold::
 
     events:
       - name: rain                                  # its topic: events/rain
-        at: 20s                                     # simulation time since the start
+        at: 20s                                     # simulation time (a run starts at 0)
         set: {vehicle.mu: 0.5}
       - name: heavier
         when: {topic: reference/target, field: s, above: 1500.0}   # or below:
@@ -21,8 +21,11 @@ component's :meth:`~dataflow.Component.on_params`.  Only the params a component 
 ``tunable`` may change; the loader checks each change like a ``--set`` (known key, right type,
 valid value), so a bad event fails before anything runs.
 
-An event fires once: a time event on the first tick at or after its time, a condition event on
-the first tick its condition holds.  The published :class:`Event` carries its index in the
+An event fires once: a time event on the first tick at or after its simulation time (so a replay
+that starts mid-log fires it when the recording did), a condition event on the first tick its
+condition holds.  An event without ``set`` changes nothing: a marker, recorded on its topic.  A
+replay publishes every event but does not apply a change to a component it replaces by a player
+(its outputs come from the log, which already holds the change's effect).  The published :class:`Event` carries its index in the
 section and the first value it sets (for plots); the section itself is in the log's metadata.
 """
 
@@ -52,7 +55,7 @@ class Event(Message):
 class EventSpec:
     name: str
     index: int
-    at_ns: int | None                        # simulation time since the start, or None
+    at_ns: int | None                        # simulation time [ns], or None
     topic: str | None = None                 # condition: topic, field, comparison, threshold
     field: str | None = None
     above: bool = True
@@ -87,7 +90,6 @@ class EventSource(Component):
     @dataclass(frozen=True)
     class Params:
         schedule: tuple = ()      # EventSpec, in the graph's order
-        start_ns: int = 0         # the clock's start (``at`` counts from it)
 
     @classmethod
     def ports_for(cls, params: "EventSource.Params"):
@@ -104,7 +106,7 @@ class EventSource(Component):
             if e.name in self._fired:
                 continue
             if e.at_ns is not None:
-                hit = now - self.params.start_ns >= e.at_ns
+                hit = now >= e.at_ns
             else:
                 s = inputs[f"when_{e.name}"]
                 if s is None:

@@ -609,9 +609,12 @@ def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: i
         spec = EventSpec(name, i, at_ns, changes=tuple(changes), **cond)
         schedule.append(spec)
         for comp, ppath, value in changes:
-            targets.setdefault(comp, {}).setdefault(f"_event_{name}", []).append((ppath, value))
-    first = specs[schedule[0].changes[0][0]]
-    params = EventSource.Params(schedule=tuple(schedule), start_ns=clock.start_ns)
+            if not getattr(specs[comp].cls, "replays_log", False):
+                targets.setdefault(comp, {}).setdefault(f"_event_{name}", []).append((ppath, value))
+    # the source runs beside the first component an event changes (or the first component)
+    aimed = [c for e in schedule for c, _, _ in e.changes]
+    first = specs[aimed[0]] if aimed else next(iter(specs.values()))
+    params = EventSource.Params(schedule=tuple(schedule))
     ins, outs = EventSource.ports_for(params)
     edges = tuple(EdgeSpec(f"when_{e.name}", *e.topic.split("/"), delay=1, policy="latest")
                   for e in schedule if e.topic)
@@ -657,7 +660,9 @@ def _when(raw: Any, specs: dict[str, ComponentSpec], path: tuple, ctx: _Ctx) -> 
 def _event_changes(raw: Any, specs: dict[str, ComponentSpec], base: pathlib.Path, path: tuple,
                    ctx: _Ctx) -> list:
     import copy
-    if not isinstance(raw, dict) or not raw:
+    if raw is None:     # a marker: recorded on its topic, changes nothing
+        return []
+    if not isinstance(raw, dict):
         raise ctx.err(path, "expected a mapping COMPONENT.PARAM: VALUE")
     out = []
     for key, value in raw.items():
@@ -669,6 +674,11 @@ def _event_changes(raw: Any, specs: dict[str, ComponentSpec], base: pathlib.Path
         c = specs.get(comp)
         if c is None or comp == RECORDER:
             raise ctx.err(kpath, f"no component {comp!r} (components: {', '.join(n for n in specs if n != RECORDER)})")
+        if getattr(c.cls, "replays_log", False):
+            # a replay's player: its outputs come from the log, which holds the change's effect;
+            # the event is still published (same value), the player is left alone
+            out.append((comp, ppath, value))
+            continue
         tunable = getattr(c.cls, "tunable", frozenset())
         if ppath[0] not in tunable:
             raise ctx.err(kpath, f"{c.cls.__name__}.{ppath[0]} cannot change during a run "

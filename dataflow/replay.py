@@ -36,6 +36,8 @@ class Player(Component):
     Samples are loaded a block of log time at a time through the log's chunk index, so starting
     or seeking in the middle of a long log does not read it from the start."""
 
+    replays_log = True   # an event aimed at a replayed component is published, not applied
+
     seekable = True
     BLOCK_NS = 10_000_000_000        # [ns] log time loaded at once
     MAX_LATENCY_NS = 2_000_000_000   # [ns] publish_time - log_time of a late sample, at most

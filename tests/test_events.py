@@ -135,3 +135,30 @@ def test_an_event_message_is_its_index_and_value():
     e = Event.from_bytes(Event(index=3, value=0.5).to_bytes())
     assert (e.index, e.value) == (3, 0.5)
     assert Scalar(value=1.0).value == 1.0
+
+
+def test_a_replay_keeps_the_events_of_live_components_and_drops_those_of_players(tmp_path):
+    from dataflow.log import raw_messages
+    from dataflow.replay import replay_graph
+    g = parse_graph(GRAPH, file="ev.yaml")
+    log = tmp_path / "ev.mcap"
+    run_single(g, record_path=log, progress=False)
+    # the plant comes from the log (its gain event is dropped: the log holds its effect); the
+    # controller runs live and still gets its kp / ki change on the same tick
+    rg = replay_graph(log, replace=["plant"])
+    assert [e.name for e in rg.components["events"].params.schedule] == ["heavier", "calmer"]
+    assert "_event_heavier" not in rg.components["plant"].input_ports
+    assert "_event_calmer" in rg.components["controller"].input_ports
+    out = tmp_path / "replay.mcap"
+    assert run_single(rg, record_path=out, progress=False).status == "completed"
+    a = sorted((t, m.log_time, m.data) for t, _, m in raw_messages(log))
+    b = sorted((t, m.log_time, m.data) for t, _, m in raw_messages(out))
+    assert a == b
+
+
+def test_an_event_without_set_is_a_recorded_marker(tmp_path):
+    text = GRAPH.replace("events:\n", "events:\n  - {name: lap, at: 0.5s}\n")
+    g = parse_graph(text, file="ev.yaml")
+    log = tmp_path / "m.mcap"
+    run_single(g, record_path=log, progress=False)
+    assert [(s.t, s.value.index) for s in read_topic(log, "events/lap")] == [(500_000_000, 0)]
