@@ -291,15 +291,18 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path) -> 
 
 # ----------------------------------------------------------------------------- entry point
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m components.experiments", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="logs/experiments", help="output folder (logs/, tables.md, results.json)")
+def run_experiments(argv, *, prog: str, doc: str, default_out: str, groups_all: tuple[str, ...],
+                    cases, run_case, tables, make_figures, failed=lambda m: m["status"] != "completed") -> int:
+    """The command line of an experiments module: pick groups, run the cases (a spawn pool),
+    write OUT/tables.md and OUT/results.json, print the tables, draw the figures."""
+    ap = argparse.ArgumentParser(prog=prog, description=doc.splitlines()[0])
+    ap.add_argument("--out", default=default_out, help="output folder (logs/, tables.md, results.json)")
     ap.add_argument("--figures", default=None, help="figure folder (default OUT/figures)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--only", default="main,hard,tau,sens", help="comma-separated groups")
+    ap.add_argument("--only", default=",".join(groups_all), help="comma-separated groups")
     a = ap.parse_args(argv)
     groups = {g.strip() for g in a.only.split(",") if g.strip()}
-    unknown = groups - {"main", "hard", "tau", "sens"}
+    unknown = groups - set(groups_all)
     if unknown:
         ap.error(f"unknown group(s): {', '.join(sorted(unknown))}")
     out = pathlib.Path(a.out)
@@ -309,13 +312,19 @@ def main(argv: list[str] | None = None) -> int:
     todo = cases(groups)
     t0 = time.perf_counter()
     print(f"{len(todo)} runs on {a.jobs} process(es) into {logdir}", file=sys.stderr)
+
+    def done(i, m):
+        print(f"[{i + 1}/{len(todo)}] {m['case']}: {m['status']}, e_y {_f(m['lat_abs_m'])} m, "
+              f"V_x {_f(m['vx_abs_kmh'])} km/h ({m['wall_s']} s)", file=sys.stderr)
+        return m
+
     if a.jobs > 1:
         import multiprocessing
         with ProcessPoolExecutor(max_workers=a.jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
-            ms = list(ex.map(run_case, todo, [logdir] * len(todo)))
+            ms = [done(i, m) for i, m in enumerate(ex.map(run_case, todo, [logdir] * len(todo)))]
     else:
-        ms = [run_case(c, logdir) for c in todo]
-    bad = [m for m in ms if m["status"] != "completed"]
+        ms = [done(i, run_case(c, logdir)) for i, c in enumerate(todo)]
+    bad = [m for m in ms if failed(m)]
     text = tables(ms)
     (out / "tables.md").write_text(text)
     (out / "results.json").write_text(json.dumps(ms, indent=1, default=str))
@@ -326,6 +335,12 @@ def main(argv: list[str] | None = None) -> int:
     for m in bad:
         print(f"error: {m['case']}: run {m['status']}", file=sys.stderr)
     return 1 if bad else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_experiments(argv, prog="python -m components.experiments", doc=__doc__,
+                           default_out="logs/experiments", groups_all=("main", "hard", "tau", "sens"),
+                           cases=cases, run_case=run_case, tables=tables, make_figures=make_figures)
 
 
 if __name__ == "__main__":

@@ -22,15 +22,10 @@ Groups:
 
 from __future__ import annotations
 
-import argparse
 import copy
-import json
-import multiprocessing
-import os
 import pathlib
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -392,44 +387,12 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
 # ----------------------------------------------------------------------------- entry point
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m components.experiments_level2",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="logs/level2", help="output folder (logs/, tables.md, results.json)")
-    ap.add_argument("--figures", default=None, help="figure folder (default OUT/figures)")
-    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--only", default="main,faults,events", help="comma-separated groups")
-    a = ap.parse_args(argv)
-    groups = {g.strip() for g in a.only.split(",") if g.strip()}
-    unknown = groups - {"main", "faults", "events"}
-    if unknown:
-        ap.error(f"unknown group(s): {', '.join(sorted(unknown))}")
-    out = pathlib.Path(a.out)
-    logdir = out / "logs"
-    logdir.mkdir(parents=True, exist_ok=True)
-    figdir = pathlib.Path(a.figures) if a.figures else out / "figures"
-    todo = cases(groups)
-    t0 = time.perf_counter()
-    print(f"{len(todo)} runs on {a.jobs} process(es) into {logdir}", file=sys.stderr)
-    ms = []
-    if a.jobs > 1:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=a.jobs, mp_context=ctx) as ex:
-            for i, m in enumerate(ex.map(run_case, todo, [logdir] * len(todo))):
-                ms.append(m)
-                print(f"[{i + 1}/{len(todo)}] {m['case']}: {m['status']}, e_y {_f(m['lat_abs_m'])} m, "
-                      f"V_x {_f(m['vx_abs_kmh'])} km/h ({m['wall_s']} s)", file=sys.stderr)
-    else:
-        for i, c in enumerate(todo):
-            ms.append(run_case(c, logdir))
-            print(f"[{i + 1}/{len(todo)}] {c.name}: {ms[-1]['status']}", file=sys.stderr)
-    text = tables(ms)
-    (out / "tables.md").write_text(text)
-    (out / "results.json").write_text(json.dumps(ms, indent=1, default=str))
-    print(text)
-    paths = make_figures(ms, logdir, figdir)
-    print(f"figures: {', '.join(str(p) for p in paths)}", file=sys.stderr)
-    print(f"{len(ms)} runs in {time.perf_counter() - t0:.1f} s; tables in {out / 'tables.md'}", file=sys.stderr)
-    return 0
+    from .experiments import run_experiments
+    # a run that stops (the multi-body car rolls over under a fault) is a result here, not an error
+    return run_experiments(argv, prog="python -m components.experiments_level2", doc=__doc__,
+                           default_out="logs/level2", groups_all=("main", "faults", "events"),
+                           cases=cases, run_case=run_case, tables=tables, make_figures=make_figures,
+                           failed=lambda m: False)
 
 
 if __name__ == "__main__":
