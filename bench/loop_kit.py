@@ -1,4 +1,5 @@
-"""Components for the loop benchmarks: a ping-pong pair doing nothing but the hop."""
+"""Components for the loop benchmarks (a ping-pong pair doing nothing but the hop), and the
+per-component tick timer the step-cost benchmarks share."""
 
 from __future__ import annotations
 
@@ -47,3 +48,21 @@ class Burst(Component):
     def step(self, now, inputs):
         m = self.msgs
         return {"o0": m[0], "o1": m[1], "o2": m[2], "o3": m[3], "o4": m[4], "o5": m[5], "o6": m[6], "o7": m[7]}
+
+
+def run_tick_ns(nodes, ex) -> dict[str, list[int]]:
+    """Run an in-process executor to the end, timing each ``Node.run_tick``: name -> [ns, ...]."""
+    import time
+    cost = {n.name: [] for n in nodes}
+    clock = time.perf_counter_ns
+    while not ex.done:
+        ran = 0
+        for n in nodes:
+            if n.ready() and not n.done:
+                t0 = clock()
+                n.run_tick()
+                cost[n.name].append(clock() - t0)
+                ran += 1
+        if not ran:
+            raise RuntimeError(f"stalled: {ex.stalled_report()}")
+    return cost

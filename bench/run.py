@@ -229,15 +229,8 @@ def step_costs(ticks: int = 4000) -> dict[str, float]:
     for n in nodes:
         n.comp.setup()
         n.comp.reset()
-    cost = {n.name: [] for n in nodes}
-    clock = time.perf_counter_ns
-    while not ex.done:
-        for n in nodes:
-            if n.ready() and not n.done:
-                t0 = clock()
-                n.run_tick()
-                cost[n.name].append(clock() - t0)
-    return {k: statistics.median(v) / 1e3 for k, v in cost.items()}
+    from loop_kit import run_tick_ns
+    return {k: statistics.median(v) / 1e3 for k, v in run_tick_ns(nodes, ex).items()}
 
 
 def med(xs):

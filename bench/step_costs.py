@@ -41,6 +41,7 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
 MODULES = ("estimation", "estimator", "control", "controllers")
 OLD_PKG = "_old_components"
@@ -163,15 +164,8 @@ def tick_costs(name: str, variant: str, seconds: float) -> dict[str, float]:
     """Median ns of Node.run_tick per component over a run (bench/run.py's step_costs)."""
     graph = load(name, variant, seconds).without_recorder()
     nodes, ex = _nodes(graph)
-    cost = {n.name: [] for n in nodes}
-    clock = time.perf_counter_ns
-    while not ex.done:
-        for n in nodes:
-            if n.ready() and not n.done:
-                t0 = clock()
-                n.run_tick()
-                cost[n.name].append(clock() - t0)
-    return {k: statistics.median(v) for k, v in cost.items()}
+    from loop_kit import run_tick_ns
+    return {k: statistics.median(v) for k, v in run_tick_ns(nodes, ex).items()}
 
 
 def rtf(name: str, variant: str, seconds: float, record: pathlib.Path | None, multi: bool = False) -> float:
