@@ -36,6 +36,14 @@ assert set(VehicleState.field_types) == {"float64"} and VehicleState.size == 4 +
 _HEADER = VehicleState().to_bytes()[:4]
 
 
+def check_substeps(name: str, period_ns: int, substeps: int, max_ns: int) -> None:
+    """Raise a one-line ValueError when period / substeps exceeds the plant's stable sub-step."""
+    sub_ns = period_ns / substeps
+    if sub_ns > max_ns:
+        raise ValueError(f"{name}: sub-step of {sub_ns / 1e6:g} ms (period {period_ns / 1e6:g} ms / {substeps} "
+                         f"substeps) is longer than the plant's stable {max_ns / 1e6:g} ms: raise substeps")
+
+
 def state_message(out: np.ndarray) -> VehicleState:
     """The :class:`VehicleState` of an output vector of :func:`vehicle_model.vehicle_outputs`."""
     return VehicleState.from_bytes(_HEADER + out.astype("<f8", copy=False).tobytes())
@@ -73,11 +81,7 @@ class Vehicle10DoF(Component):
 
     def setup(self) -> None:
         pr = self.params
-        sub_ns = self.period_ns / pr.substeps
-        if sub_ns > _MAX_SUBSTEP_NS:
-            raise ValueError(f"{self.name}: sub-step of {sub_ns / 1e6:g} ms (period {self.period_ns / 1e6:g} ms "
-                             f"/ {pr.substeps} substeps) is longer than the plant's stable "
-                             f"{_MAX_SUBSTEP_NS / 1e6:g} ms: raise substeps")
+        check_substeps(self.name, self.period_ns, pr.substeps, _MAX_SUBSTEP_NS)
         self.vehicle_params = dataclasses.replace(pr.vehicle, mu=pr.mu)
         self._p = vm.params_array(self.vehicle_params)
         self._dt = self.period_ns * 1e-9

@@ -53,6 +53,7 @@ from dataflow import Component, Input, Output
 
 from . import vehicle_mb_model as mm
 from .msgs import Command, VehicleState
+from .vehicle import check_substeps
 from .vehicle_model import OUTPUT_FIELDS
 
 __all__ = ["VehicleMB", "state_message"]
@@ -142,10 +143,7 @@ class VehicleMB(Component):
 
     def setup(self) -> None:
         pr = self.params
-        sub_ns = self.period_ns / pr.substeps
-        if sub_ns > _MAX_SUBSTEP_NS:
-            raise ValueError(f"{self.name}: sub-step of {sub_ns / 1e6:g} ms (period {self.period_ns / 1e6:g} ms "
-                             f"/ {pr.substeps} substeps) is longer than {_MAX_SUBSTEP_NS / 1e6:g} ms: raise substeps")
+        check_substeps(self.name, self.period_ns, pr.substeps, _MAX_SUBSTEP_NS)
         self._dt = self.period_ns * 1e-9
         self._derive()
 
