@@ -65,6 +65,7 @@ class Clock:
         self.paused = False
         self._anchor_tick = 0  # realtime: release_time(k) = start + (k - anchor) * period / speed
         self.rebases: list[tuple[int, int]] = []   # (from tick, new start_ns) asked by seek
+        self._no_deadline = -1   # realtime: ticks up to this one were released by step(), not the clock
 
     @property
     def realtime(self) -> bool:
@@ -87,9 +88,10 @@ class Clock:
         self.paused = False
 
     def step(self, n: int = 1) -> None:
-        """While paused: release ``n`` more ticks."""
+        """While paused: release ``n`` more ticks (stepped ticks have no deadline)."""
         self.paused = True
         self.released = min(self.released + n, self.n_ticks - 1)
+        self._no_deadline = max(self._no_deadline, self.released)
 
     def set_speed(self, speed: float) -> None:
         if not speed > 0:
@@ -149,6 +151,8 @@ class Clock:
         now = time.monotonic_ns()
         late = []
         for k in range(self._checked + 1, progress + 1):
+            if k <= self._no_deadline:
+                continue
             deadline = self.release_time(k + 1)
             if now > deadline:
                 self.overruns.add(k, now - deadline)
@@ -156,5 +160,3 @@ class Clock:
         self._checked = progress
         return late
 
-    def elapsed_s(self) -> float:
-        return 0.0 if self.start_ns is None else (time.monotonic_ns() - self.start_ns) / 1e9

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 from .units import parse_duration
 
-__all__ = ["run_dir", "ControlServer", "send_control", "ControlError", "apply_command", "COMMANDS"]
+__all__ = ["run_dir", "ControlServer", "send_control", "ControlError", "apply_command", "COMMANDS", "live_runs"]
 
 COMMANDS = ("pause", "resume", "step", "seek", "speed", "status")
 
@@ -99,19 +99,62 @@ class ControlServer:
             pass
 
 
+def _alive(pid: Any) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (OSError, TypeError, ValueError) as exc:
+        return isinstance(exc, PermissionError)   # alive, someone else's
+    return True
+
+
+def live_runs() -> dict[str, dict]:
+    """{run id: its run file} of the runs on this machine that accept controls; the files left
+    by a run whose process is gone (killed) are removed."""
+    out = {}
+    d = run_dir()
+    for f in sorted(d.glob("*.json")) if d.exists() else []:
+        try:
+            info = json.loads(f.read_text())
+        except (OSError, ValueError):
+            continue
+        if _alive(info.get("pid")):
+            out[f.stem] = info
+        else:
+            try:
+                f.unlink()
+            except OSError:
+                pass
+    return out
+
+
+def _endpoint_of(run_id: str) -> str:
+    p = run_dir() / f"{run_id}.json"
+    try:
+        info = json.loads(p.read_text())
+        endpoint = info["endpoint"]
+    except (OSError, ValueError, KeyError):
+        info = None
+    if info is not None and not _alive(info.get("pid")):
+        live_runs()   # tidy up
+        raise ControlError(f"run {run_id!r} is not running any more (its process, pid {info.get('pid')}, "
+                           "is gone)")
+    if info is None:
+        known = sorted(live_runs())
+        raise ControlError(f"no run {run_id!r} accepts controls on this machine "
+                           f"(running: {', '.join(known) or 'none'})")
+    return endpoint
+
+
 def send_control(run_id: str, cmd: str, value: Any = None, *, endpoint: str | None = None,
                  timeout: float = 5.0) -> dict:
     """Send one command to a run; returns its reply (``{"ok": ..., "state"|"error": ...}``)."""
     if endpoint is None:
-        p = run_dir() / f"{run_id}.json"
-        try:
-            endpoint = json.loads(p.read_text())["endpoint"]
-        except (OSError, ValueError, KeyError):
-            known = sorted(q.stem for q in run_dir().glob("*.json")) if run_dir().exists() else []
-            raise ControlError(f"no run {run_id!r} accepts controls on this machine "
-                               f"(running: {', '.join(known) or 'none'})") from None
+        endpoint = _endpoint_of(run_id)
     from .transport import open_session
-    s = open_session(mode="client", connect=[endpoint])
+    try:
+        s = open_session(mode="client", connect=[endpoint])
+    except Exception as exc:   # zenoh.ZError: nothing listens there
+        raise ControlError(f"run {run_id}: cannot reach it at {endpoint} ({' '.join(str(exc).split())[:200]})") from None
     try:
         replies = s.get(control_key(run_id), payload=json.dumps({"cmd": cmd, "value": value}).encode(),
                         timeout=timeout)
