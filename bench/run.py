@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from dataflow.graph import parse_graph  # noqa: E402
-from dataflow.runtime import run_single  # noqa: E402
+from dataflow.single import run_single  # noqa: E402
 from dataflow.supervisor import run_multi  # noqa: E402
 
 PINGPONG = """\

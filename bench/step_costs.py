@@ -169,7 +169,7 @@ def tick_costs(name: str, variant: str, seconds: float) -> dict[str, float]:
 
 
 def rtf(name: str, variant: str, seconds: float, record: pathlib.Path | None, multi: bool = False) -> float:
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
     from dataflow.supervisor import run_multi
     graph = load(name, variant, seconds)
     for attempt in range(3 if multi else 1):   # a multi-process start times out now and then here
@@ -182,7 +182,7 @@ def rtf(name: str, variant: str, seconds: float, record: pathlib.Path | None, mu
 
 def replay_rtf(log: pathlib.Path, variant: str, d: pathlib.Path) -> float:
     from dataflow.replay import replay_graph
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
     through = d / f"through_{variant}.yaml"
     through.write_text(graph_text("sil", variant))
     g = replay_graph(log, through=through, replace=["vehicle", "observer", "reference"])

@@ -142,7 +142,7 @@ def cases(groups: set[str]) -> list[Case]:
 def run_case(case: Case, logdir: pathlib.Path) -> dict:
     """Run one case (recorded) and return its metrics plus the case's description."""
     from dataflow.graph import load_graph
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
 
     from .report import load_run, metrics
 

@@ -152,7 +152,7 @@ def sharp_curve_error(run) -> float:
 
 def run_case(case: Case, logdir: pathlib.Path) -> dict:
     from dataflow.graph import parse_graph
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
 
     from .report import load_run, metrics
 

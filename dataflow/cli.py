@@ -51,7 +51,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
-    from .runtime import default_log_path, run_single
+    from .runtime import default_log_path
+    from .single import run_single
     if getattr(args, "no_record", False) or g.record is None:
         path = None
         g = g.without_recorder()
@@ -70,7 +71,7 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
         return _fail(f"--host {host}: the graph has no such host (hosts: {', '.join(g.hosts) or 'none'})")
     if single and host is None:
         res = run_single(g, record_path=path, argv=argv, control=control or paused, on_start=started,
-                         start_paused=paused)
+                         start_paused=paused, tick_timeout=_tick_timeout(args))
     else:
         from .supervisor import run_multi
         if host is not None and g.record is not None:   # the log is written where the recorder is placed
@@ -80,7 +81,7 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
                         listen=getattr(args, "listen", None), connect=getattr(args, "connect", None),
                         run_id=getattr(args, "run_id", None),
                         start_timeout=getattr(args, "start_timeout", None) or 60.0,
-                        tick_timeout=getattr(args, "tick_timeout", None))
+                        tick_timeout=_tick_timeout(args))
     if host is not None and host != g.clock_host:
         if res.status == "completed":
             mine = sum(res.overruns_by_component.values())
@@ -95,8 +96,18 @@ def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
     return _report_run(g, res)
 
 
+def _tick_timeout(args: argparse.Namespace) -> float | None:
+    from .runtime import DEFAULT_TICK_TIMEOUT_S
+    v = getattr(args, "tick_timeout", None)
+    return DEFAULT_TICK_TIMEOUT_S if v is None else (v or None)
+
+
 def _report_run(g, res) -> int:
     where = f"log {res.log}" if res.log else "no log"
+    if res.log and res.log_note:
+        where += f" ({res.log_note})"
+    if len(res.errors) > 1:
+        where += f"; {len(res.errors) - 1} more error(s): " + "; ".join(res.errors[1:])
     over = f", {res.overruns} overrun(s), worst {res.worst_overrun_ms:.2f} ms" if g.clock.mode == "realtime" else ""
     if res.overruns_by_component:
         over += " (last to finish: " + ", ".join(f"{k} {n}" for k, n in res.overruns_by_component.items()) + ")"
@@ -270,7 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="zenoh endpoints to dial (a router, hosts)")
     p.add_argument("--run-id", help="the run id (hosts of one run must agree; default: learnt from the clock host)")
     p.add_argument("--start-timeout", type=float, metavar="S", help="how long to wait for every component (60)")
-    p.add_argument("--tick-timeout", type=float, metavar="S", help="stop when no tick completes for S seconds")
+    p.add_argument("--tick-timeout", type=float, metavar="S",
+                   help="end the run when a component's step (or setup) has not returned for S seconds "
+                        "(default 60; 0: never)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="check a graph without running it")

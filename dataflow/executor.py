@@ -15,13 +15,13 @@ The only thing this module hears from the clock is the *horizon*: the last tick 
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 from .component import Component, Inputs
 from .message import Message
 from .sample import Sample
 
-__all__ = ["Node", "InBuffer", "OutPort", "Executor", "StepError"]
+__all__ = ["Node", "InBuffer", "OutPort", "Executor", "StepError", "Watchdog", "describe_exception"]
 
 
 class StepError(RuntimeError):
@@ -164,9 +164,9 @@ class Node:
         if run:
             try:
                 result = self.comp.step(now, Inputs(values, new))
-            except Exception as exc:
+            except BaseException as exc:   # SystemExit and KeyboardInterrupt from a step too
                 self.failed = True
-                raise StepError(self.name, k, now, f"{type(exc).__name__}: {exc}") from exc
+                raise StepError(self.name, k, now, describe_exception(exc)) from exc
             self.steps += 1
         try:
             self.publish(k, now, result)
@@ -185,9 +185,9 @@ class Node:
                 new = replace_path(new, path, value)
             comp.params = new
             comp.on_params(old)
-        except Exception as exc:
+        except BaseException as exc:
             self.failed = True
-            raise StepError(self.name, k, now, f"event: {type(exc).__name__}: {exc}") from exc
+            raise StepError(self.name, k, now, f"event: {describe_exception(exc)}") from exc
 
     def publish(self, k: int, now: int, result: dict | None) -> None:
         if result:
@@ -212,6 +212,12 @@ class Node:
                 b.push(k, s)
             if out.remote is not None:
                 out.remote(k, s)
+
+
+def describe_exception(exc: BaseException) -> str:
+    """``Type: message`` on one line (``SystemExit: 5``, ``OSError: [Errno 28] No space left on device``)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _same_schema(a: type, b: type) -> bool:
@@ -248,6 +254,9 @@ class Executor:
     def __init__(self, nodes: list[Node], n_ticks: int):
         self.nodes = nodes
         self.n_ticks = n_ticks
+        self.current: Node | None = None   # the node inside a step (or setup/reset/teardown) now
+        self.phase = "step"                # what ``current`` is doing
+        self.stop = False                  # set from another thread: run no further step
         self.by_topic: dict[str, list[InBuffer]] = {}
         for n in nodes:
             for b in n.inputs:
@@ -282,14 +291,22 @@ class Executor:
         """Run every step that is ready and within ``horizon``; return how many ran."""
         ran = 0
         nodes = self.nodes
-        while True:
-            before = ran
-            for n in nodes:
-                if n.next_tick <= horizon and n.next_tick < n.n_ticks and not n.failed and n.ready():
-                    n.run_tick()
-                    ran += 1
-            if ran == before:
-                return ran
+        self.phase = "step"
+        try:
+            while not self.stop:
+                before = ran
+                for n in nodes:
+                    if n.next_tick <= horizon and n.next_tick < n.n_ticks and not n.failed and n.ready():
+                        if self.stop:
+                            break
+                        self.current = n
+                        n.run_tick()
+                        ran += 1
+                if ran == before:
+                    break
+        finally:
+            self.current = None
+        return ran
 
     def rebase(self, from_tick: int, start_ns: int) -> None:
         for n in self.nodes:
@@ -314,8 +331,40 @@ class Executor:
             parts.append(f"{n.name} at tick {n.next_tick} waits for {', '.join(waiting) or 'the clock'}")
         return "; ".join(parts)
 
-    def setup_all(self, items: Iterable[Node] | None = None) -> None:
-        for n in items or self.nodes:
-            n.comp.setup()
-        for n in items or self.nodes:
-            n.comp.reset()
+    def busy(self) -> tuple[Node, str, int] | None:
+        """(node, phase, tick) of the call running now, or None when waiting for inputs."""
+        n = self.current
+        return None if n is None else (n, self.phase, n.next_tick)
+
+
+class Watchdog:
+    """Names a component whose call (step, setup, reset) has not returned for ``timeout_s``.
+
+    ``check()`` is called from another thread now and then; it compares what the executor is busy
+    with against the previous look, so the executor itself pays two attribute writes a step."""
+
+    def __init__(self, ex: Executor, timeout_s: float | None, now_ns: Callable[[], int]):
+        self.ex = ex
+        self.timeout_ns = None if not timeout_s else int(timeout_s * 1e9)
+        self.now_ns = now_ns
+        self._seen: tuple | None = None
+        self._since = 0
+
+    def check(self) -> str | None:
+        """A one-line description of the stuck call, or None."""
+        busy = self.ex.busy()
+        if busy is None or self.timeout_ns is None:
+            self._seen = None
+            return None
+        node, phase, tick = busy
+        key = (id(node), phase, tick, node.steps)
+        now = self.now_ns()
+        if key != self._seen:
+            self._seen, self._since = key, now
+            return None
+        if now - self._since < self.timeout_ns:
+            return None
+        where = (f"its step at tick {tick} (t={(node.start_ns + tick * node.tick_ns) / 1e9:.3f} s)"
+                 if phase == "step" else phase)
+        return (f"component {node.name!r} did not return from {where} within "
+                f"{self.timeout_ns / 1e9:g} s (--tick-timeout)")

@@ -3,26 +3,29 @@ and the single-process run."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import pathlib
 import platform
 import secrets
 import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from . import __version__
-from .clock import Clock, monotonic_ns, wall_ns
-from .executor import Executor, InBuffer, Node, StepError
+from .clock import monotonic_ns, wall_ns
+from .executor import Executor, InBuffer, Node, describe_exception
 from .graph import RECORDER, Graph
 from .params import params_to_dict
 
 __all__ = ["RunResult", "RunError", "new_run_id", "default_log_path", "build_nodes", "run_metadata",
-           "run_single", "Progress"]
+           "recorder_info", "Progress", "Signals", "start_components", "teardown_components",
+           "close_recorder", "log_state", "interrupted_status", "DEFAULT_TICK_TIMEOUT_S"]
+
+#: [s] a call (step, setup, reset) that has not returned for this long ends the run, naming the
+#: component; generous, so that a first step that compiles (numba) on a slow machine is not cut
+DEFAULT_TICK_TIMEOUT_S = 60.0
 
 
 class RunError(RuntimeError):
@@ -47,6 +50,8 @@ class RunResult:
     overruns_by_component: dict[str, int] = field(default_factory=dict)
     error: str | None = None
     processes: int = 1
+    errors: list[str] = field(default_factory=list)   # every failure, the first one is ``error``
+    log_note: str = ""             # "" or why the log is not whole (see :func:`log_state`)
 
     @property
     def realtime_factor(self) -> float:
@@ -56,7 +61,21 @@ class RunResult:
         return {"status": self.status, "ticks": self.ticks, "sim_time_s": self.sim_time_s,
                 "wall_s": round(self.wall_s, 6), "overruns": self.overruns,
                 "worst_overrun_ms": round(self.worst_overrun_ms, 3), "error": self.error,
-                "overruns_by_component": dict(self.overruns_by_component)}
+                "errors": list(self.errors), "overruns_by_component": dict(self.overruns_by_component)}
+
+    def fail(self, message: str) -> None:
+        """Count a failure; the first one decides the status and the error line.  A component
+        that failed already is not named again (a recorder on a full disk fails in its step,
+        and again when it tries to finish the file)."""
+        import re
+        if message in self.errors:
+            return
+        named = re.match(r"component '[^']+' ", message)
+        if named and any(e.startswith(named.group(0)) for e in self.errors):
+            return
+        self.errors.append(message)
+        if self.status == "completed":
+            self.status, self.error = "failed", message
 
 
 def new_run_id() -> str:
@@ -120,7 +139,11 @@ def build_nodes(graph: Graph, names: list[str] | None = None, *, record_path: pa
         params = spec.params
         if spec.name == RECORDER:
             params = dataclasses.replace(params, path=record_path)
-        comp = spec.cls(spec.name, params, period_ns=graph.clock.period_ns * spec.period, seed=spec.seed)
+        try:
+            comp = spec.cls(spec.name, params, period_ns=graph.clock.period_ns * spec.period, seed=spec.seed)
+        except Exception as exc:
+            raise RunError(f"component {spec.name!r} could not be built: {describe_exception(exc)}",
+                           component=spec.name) from exc
         comp.outputs_spec = spec.outputs
         comp.inputs_spec = spec.input_ports
         bufs = [InBuffer(e.port, e.topic, e.policy, delay=e.delay,
@@ -171,14 +194,16 @@ class Progress:
             sys.stderr.flush()
 
 
-class _Signals:
+
+
+class Signals:
     """SIGINT/SIGTERM set a flag instead of raising, so a run winds down and closes its log."""
 
     def __init__(self):
         self.received: int | None = None
         self._old: dict[int, Any] = {}
 
-    def __enter__(self) -> "_Signals":
+    def __enter__(self) -> "Signals":
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 self._old[s] = signal.signal(s, self._on)
@@ -194,124 +219,81 @@ class _Signals:
             signal.signal(s, h)
 
 
-def run_single(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
-               progress: bool | None = None, argv: list[str] | None = None,
-               on_tick: Callable[[int], None] | None = None, control: bool = False,
-               on_start: Callable[[str], None] | None = None, start_paused: bool = False) -> RunResult:
-    """Run the whole graph in this process: every hop is a local call.
-
-    ``control``: accept player controls (``dataflow ctl``) through a zenoh queryable."""
-    run_id = run_id or new_run_id()
-    clk = graph.clock
-    if record_path is None:
-        graph = graph.without_recorder()
-    info = recorder_info(graph, run_id, clk.mode, argv)
-    nodes = build_nodes(graph, record_path=record_path, info=info)
-    ex = Executor(nodes, clk.n_ticks)
-    ex.connect_local()
-    clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
-    recorder = next((n.comp for n in nodes if n.name == RECORDER), None)
-    prog = Progress(clk.n_ticks, clk.period_ns, progress)
-    status, error = "completed", None
-    set_up: list[Node] = []
-    t0 = monotonic_ns()
-    lock = threading.Lock() if control else contextlib.nullcontext()
-    wake = threading.Event()
-    ctl = session = None
-    with _Signals() as sig:
-        try:
-            if control:
-                from .control import ControlServer, apply_command
-                from .transport import free_port, open_session
-                ep = f"tcp/127.0.0.1:{free_port()}"
-                session = open_session(listen=[ep])
-                seekable = any(getattr(n.comp, "seekable", False) for n in nodes)
-
-                def handle(cmd: str, value: Any) -> dict:
-                    with lock:
-                        st = apply_command(clock, cmd, value, ex.rebase if seekable else None)
-                        st["progress"] = ex.progress
-                    wake.set()
-                    return st
-                ctl = ControlServer(session, run_id, ep, handle)
-            start_components(nodes, set_up)
-            if on_start is not None:
-                on_start(run_id)
-            t0 = monotonic_ns()
-            clock.start()
-            if start_paused:
-                clock.pause()
-            last_progress = -1
-            while not ex.done:
-                if sig.received is not None:
-                    status = "interrupted"
-                    error = f"interrupted by {signal.Signals(sig.received).name}"
-                    break
-                with lock:
-                    horizon = clock.horizon(ex.progress)
-                    ran = ex.run_ready(horizon)
-                p = ex.progress
-                if clock.realtime:
-                    for k, late in clock.completed(p):
-                        if recorder is not None:
-                            recorder.run_event("overrun", {"tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
-                                                           "seq": clock.overruns.count - 1})
-                if p != last_progress:
-                    last_progress = p
-                    prog.update(p + 1, clock.overruns.count)
-                    if on_tick is not None:
-                        on_tick(p)
-                if not ran and not ex.done:
-                    if clock.paused:
-                        wake.wait(0.1)
-                        wake.clear()
-                    elif clock.realtime and horizon < clk.n_ticks - 1:
-                        clock.wait_next(timeout_s=0.05 if control else 0.2)
-                    else:
-                        raise RunError(f"graph stalled: {ex.stalled_report()}")
-        except StepError as exc:
-            status, error = "failed", str(exc)
-            ex.drain(clock.released)
-        except RunError as exc:
-            status, error = "failed", str(exc)
-        finally:
-            wall = (monotonic_ns() - t0) / 1e9
-            prog.close()
-            ticks = ex.progress + 1
-            result = RunResult(run_id, status, ticks, ticks * clk.period_ns / 1e9, wall, record_path,
-                               overruns=clock.overruns.count,
-                               worst_overrun_ms=clock.overruns.worst_ns / 1e6, error=error)
-            if recorder is not None and recorder in [n.comp for n in set_up]:
-                recorder.run_event("summary", result.summary())
-            teardown_errors = _teardown(set_up)
-            if teardown_errors and result.status == "completed":
-                result.status, result.error = "failed", teardown_errors[0]
-            if ctl is not None:
-                ctl.close()
-            if session is not None:
-                session.close()
-    return result
+def interrupted_status(signum: int) -> tuple[str, str]:
+    return "interrupted", f"interrupted by {signal.Signals(signum).name}"
 
 
-def start_components(nodes: list[Node], set_up: list[Node]) -> None:
-    """setup() then reset() on every node; ``set_up`` collects those to tear down later."""
+def start_components(nodes: list[Node], set_up: list[Node], ex: Executor | None = None,
+                     on_phase: Any = None) -> None:
+    """setup() then reset() on every node; ``set_up`` collects those to tear down later.
+
+    ``ex.current``/``ex.phase`` say which call runs (for a watchdog); ``on_phase(name, phase)``
+    is told before each call (a worker tells its supervisor)."""
     for phase in ("setup", "reset"):
         for n in nodes:
+            if ex is not None and ex.stop:   # the run ended meanwhile
+                return
+            if on_phase is not None:
+                on_phase(n.name, phase)
+            if ex is not None:
+                ex.current, ex.phase = n, phase
             try:
                 getattr(n.comp, phase)()
-            except Exception as exc:
-                raise RunError(f"component {n.name!r} failed in {phase}: {type(exc).__name__}: {exc}",
+            except BaseException as exc:   # SystemExit too: a component cannot end the process
+                raise RunError(f"component {n.name!r} failed in {phase}: {describe_exception(exc)}",
                                component=n.name) from exc
+            finally:
+                if ex is not None:
+                    ex.current = None
             if phase == "setup":
                 set_up.append(n)
 
 
-def _teardown(nodes: list[Node]) -> list[str]:
+def teardown_components(nodes: list[Node]) -> list[str]:
+    """teardown() on every node but the recorder (see :func:`close_recorder`); the errors."""
     errors = []
-    # the recorder last, so a teardown that fails elsewhere is still in the log's summary
-    for n in sorted(nodes, key=lambda n: n.name == RECORDER):
+    for n in nodes:
+        if n.name == RECORDER:
+            continue
         try:
             n.comp.teardown()
-        except Exception as exc:
-            errors.append(f"component {n.name!r} failed in teardown: {type(exc).__name__}: {exc}")
+        except BaseException as exc:
+            errors.append(f"component {n.name!r} failed in teardown: {describe_exception(exc)}")
     return errors
+
+
+def close_recorder(node: Node | None, summary: dict[str, Any]) -> str | None:
+    """Write the run's summary into the log and finish it; the error if that failed (a full
+    disk: the file then ends early, and `dataflow recover` keeps every whole chunk)."""
+    if node is None:
+        return None
+    errors = []
+    try:
+        node.comp.run_event("summary", summary)
+    except BaseException as exc:
+        errors.append(exc)
+    try:
+        node.comp.teardown()
+    except BaseException as exc:
+        errors.append(exc)
+    if not errors:
+        return None
+    return f"component 'recorder' failed in teardown: {describe_exception(errors[0])}"
+
+
+def log_state(path: pathlib.Path | None) -> tuple[pathlib.Path | None, str]:
+    """(the log, "") when whole; (the log, why not) when it ends early; (None, "") when none was
+    written."""
+    if path is None or not path.exists():
+        return None, ""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            size = f.tell()
+            f.seek(max(0, size - 8))
+            tail = f.read(8)
+    except OSError as exc:
+        return path, f"unreadable: {exc.strerror or exc}"
+    if size < 16 or tail != b"\x89MCAP0\r\n":
+        return path, f"incomplete: `dataflow recover {path} OUT.mcap` keeps every whole chunk"
+    return path, ""

@@ -1,531 +1,508 @@
 """The supervisor: starts one worker process per placement group, keeps the clock, watches.
 
-It waits until every worker is ready (each saw every component's liveliness token) before tick 0,
-grants the horizon (a window ahead of the slowest process in ``sim`` mode, tick by tick at the
-wall-clock pace in ``realtime`` mode), and stops the run when every process has completed the
-last tick, when a worker reports an error, when a component's liveliness token disappears or a
-worker exits, or on SIGINT/SIGTERM.  Every way out tells the workers to stop, so the recorder
-finishes its file.
+A run goes through four stages, one method each:
+
+- **start** (:meth:`MultiRun.start`): every worker interpreter starts at once, then each gets its
+  spec in turn and opens its session (see :func:`dataflow.children.start_in_turn`);
+- **ready** (:meth:`MultiRun.wait_ready`): until every worker has set its components up and sees
+  every component of the graph;
+- **run** (:meth:`MultiRun.run_ticks`): the horizon is granted (a window ahead of the slowest
+  process in ``sim`` mode, tick by tick at the wall-clock pace in ``realtime`` mode), realtime
+  overruns are counted and blamed, progress is shown;
+- **stop** (:meth:`MultiRun.stop`): every worker is told how the run ended, tears its components
+  down and says how that went; then the recorder gets the final summary (with any teardown
+  error) and closes the log.
+
+In every stage the same checks end the run at once, naming the component: a worker's error
+report (on its pipe or over zenoh), a worker that exits or is stopped (SIGSTOP), a component whose
+liveliness token disappears, SIGINT/SIGTERM, a start or tick timeout.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import pathlib
-import signal
 import struct
-import subprocess
-import sys
-import tempfile
 import threading
 from typing import Any
 
+from .children import Child, Children, release, start_in_turn, who, worker_spec
 from .clock import Clock, monotonic_ns
 from .graph import RECORDER, Graph
-from .runtime import Progress, RunResult, _Signals, new_run_id, recorder_info
-from .transport import ctl_key, live_key, open_listening, poll_tokens, prepare_runtime_env, publisher, ready_key
+from .runtime import (DEFAULT_TICK_TIMEOUT_S, Progress, RunError, RunResult, Signals, interrupted_status,
+                      log_state, new_run_id, recorder_info)
+from .transport import ctl_key, live_key, open_listening, poll_tokens, publisher, ready_key
 
 _Q = struct.Struct("<q")
 
-__all__ = ["run_multi"]
+__all__ = ["run_multi", "MultiRun"]
 
-
-class _State:
-    def __init__(self, procs: list[str]):
-        self.cv = threading.Condition()
-        self.progress = {p: -1 for p in procs}
-        self.ready: set[str] = set()
-        self.said_ready: set[str] = set()     # local workers that said so on their pipe
-        self.error: str | None = None
-        self.error_component: str | None = None
-        self.lost: list[tuple[str, str]] = []
-        self.fail_tick: int | None = None
-        self.alive: set[str] = set()
-        self.reported_at: dict[str, int] = {}     # when each process last reported progress
-        self.late_by: dict[str, int] = {}         # overruns, blamed on the last process to finish
-
-
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "is not responding"
-    if code < 0:
-        try:
-            return f"was killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"was killed by signal {-code}"
-    return f"exited with status {code}"
+#: [s] after the stop, how long a worker may take to report its teardown before it gets SIGTERM
+TEARDOWN_GRACE_S = 1.0
+#: [s] and how long in all, before the final summary goes to the recorder without its word
+TEARDOWN_WAIT_S = 3.0
 
 
 def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: str | None = None,
               progress: bool | None = None, argv: list[str] | None = None, start_timeout: float = 60.0,
               python: str | None = None, on_start: Any = None, start_paused: bool = False,
               host: str | None = None, listen: list[str] | None = None, connect: list[str] | None = None,
-              tick_timeout: float | None = None) -> RunResult:
+              tick_timeout: float | None = DEFAULT_TICK_TIMEOUT_S) -> RunResult:
     """Run the graph with one OS process per placement group (``process:``).
 
     ``host``: run only the groups placed on that host of the graph's ``hosts:``; the clock host
     keeps the clock and coordinates, the others follow it (see :mod:`dataflow.hosts`).
     ``listen``/``connect``: extra zenoh endpoints of this run's session (a router, other hosts).
-    ``tick_timeout``: stop the run when no tick completes for that long [s] (a hung worker).
+    ``tick_timeout`` [s]: end the run when a component's call has not returned, or no tick has
+    completed, for that long (None or 0: never).
     """
-    clk = graph.clock
-    if record_path is None and host is None:   # hosts of one run must see the same graph
-        graph = graph.without_recorder()
-    groups = graph.processes()
-    procs = list(groups)
-    hs = None
     if host is not None:
         if host not in graph.hosts:
             raise ValueError(f"--host {host}: the graph has no such host (hosts: {', '.join(graph.hosts) or 'none'})")
-        hs = graph.hosts[host]
         if host != graph.clock_host:
             from .hosts import follow
             return follow(graph, host, record_path=record_path, run_id=run_id, argv=argv,
-                          start_timeout=start_timeout, python=python, listen=listen, connect=connect)
-    run_id = run_id or new_run_id()
-    local = [p for p in procs if host is None or graph.host_of(p) == host]
-    st = _State(procs)
-    loop = "127.0.0.1"
-    session, sup_ep = open_listening(loop, list(connect or []) + list(hs.connect if hs else ()),
-                                     extra_listen=list(listen or []) + list(hs.listen if hs else ()),
-                                     # dialling out (a router, other hosts): route for the local workers
-                                     mode="router" if (hs or connect or listen) else "peer",
-                                     config_file=hs.zenoh_config if hs else None)
-    clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
-    workers: dict[str, subprocess.Popen] = {}
-    logs: dict[str, Any] = {}
-    status, error = "completed", None
-    prog = Progress(clk.n_ticks, clk.period_ns, progress)
-    t0 = monotonic_ns()
-    liv = session.liveliness()
-    sup_token = liv.declare_token(f"dataflow/{run_id}/_sup")
-    run_token = liv.declare_token(f"dataflow/_runs/{graph.name}/{run_id}") if hs else None
-    stop_pub = publisher(session, ctl_key(run_id, "stop"))
-    horizon_pub = publisher(session, ctl_key(run_id, "horizon"))
-    event_pub = publisher(session, ctl_key(run_id, "event"))
+                          start_timeout=start_timeout, python=python, listen=listen, connect=connect,
+                          tick_timeout=tick_timeout)
+    elif record_path is None:   # hosts of one run must see the same graph
+        graph = graph.without_recorder()
+    run = MultiRun(graph, record_path=record_path, run_id=run_id, progress=progress, argv=argv,
+                   start_timeout=start_timeout, python=python, host=host, listen=listen, connect=connect,
+                   tick_timeout=tick_timeout)
+    return run.execute(on_start=on_start, start_paused=start_paused)
 
-    def on_progress(zs) -> None:
+
+class MultiRun:
+    """One multi-process run, seen from the process that keeps the clock."""
+
+    def __init__(self, graph: Graph, *, record_path: pathlib.Path | None, run_id: str | None,
+                 progress: bool | None, argv: list[str] | None, start_timeout: float, python: str | None,
+                 host: str | None, listen: list[str] | None, connect: list[str] | None,
+                 tick_timeout: float | None):
+        self.graph, self.record_path, self.argv, self.python = graph, record_path, argv, python
+        self.run_id = run_id or new_run_id()
+        self.start_timeout, self.tick_timeout = start_timeout, tick_timeout or None
+        self.host = host
+        self.hs = graph.hosts[host] if host is not None else None
+        self.listen, self.connect = list(listen or []), list(connect or [])
+        self.groups = graph.processes()
+        self.procs = list(self.groups)
+        self.local = [p for p in self.procs if host is None or graph.host_of(p) == host]
+        # the workers mesh on loopback, unless a router-mode session routes for them (hosts, --connect)
+        self.mesh = not (self.hs or self.connect or self.listen)
+        clk = self.clk = graph.clock
+        self.clock = Clock(clk.mode, clk.period_ns, clk.n_ticks, speed=clk.speed, window=clk.window)
+        self.prog = Progress(clk.n_ticks, clk.period_ns, progress)
+        self.cv = threading.Condition()
+        self.children = Children(self.cv, on_error=lambda child, rep: self._note_error(rep))
+        self.progress = {p: -1 for p in self.procs}
+        self.reported_at: dict[str, int] = {}     # when each process last reported progress
+        self.late_by: dict[str, int] = {}         # overruns, blamed on the last process to finish
+        self.error: dict | None = None            # the first failure reported
+        self.alive: set[str] = set()              # components whose tokens were seen
+        self.lost: list[tuple[str, str]] = []     # (process, component) tokens that went away
+        self.ready_tokens: set[str] = set()       # processes that said ready with a token
+        self.torndown: dict[str, dict] = {}       # process -> its teardown report
+        self.sig: Signals | None = None
+        self._looked_stopped = 0
+        self.t0 = monotonic_ns()
+
+    # ----- zenoh side ------------------------------------------------------------------------
+    def _open(self) -> None:
+        hs = self.hs
+        self.session, self.sup_ep = open_listening(
+            "127.0.0.1", self.connect + list(hs.connect if hs else ()),
+            extra_listen=self.listen + list(hs.listen if hs else ()),
+            # dialling out (a router, other hosts): route for the local workers
+            mode="peer" if self.mesh else "router", config_file=hs.zenoh_config if hs else None)
+        s, rid = self.session, self.run_id
+        liv = s.liveliness()
+        self._decl = [liv.declare_token(f"dataflow/{rid}/_sup")]
+        if hs:
+            self._decl.append(liv.declare_token(f"dataflow/_runs/{self.graph.name}/{rid}"))
+        self.stop_pub = publisher(s, ctl_key(rid, "stop"))
+        self.final_pub = publisher(s, ctl_key(rid, "final"))
+        self.horizon_pub = publisher(s, ctl_key(rid, "horizon"))
+        self.event_pub = publisher(s, ctl_key(rid, "event"))
+        self._decl += [s.declare_subscriber(ctl_key(rid, "progress/*"), self._on_progress),
+                       s.declare_subscriber(ctl_key(rid, "error"), self._on_error),
+                       s.declare_subscriber(ctl_key(rid, "torndown/*"), self._on_torndown),
+                       liv.declare_subscriber(live_key(rid, "*", "*"), self._on_live, history=True),
+                       liv.declare_subscriber(ready_key(rid, "*"), self._on_ready, history=True)]
+        self.ctl = self._control_server()
+
+    def _control_server(self):
+        from .control import ControlServer, apply_command
+        seekable = any(getattr(c.cls, "seekable", False) for c in self.graph.components.values())
+
+        def on_seek(k0: int, start_ns: int) -> None:
+            self.event_pub.put(json.dumps({"kind": "rebase", "data": {"from_tick": k0, "start_ns": start_ns}}).encode())
+
+        def handle(cmd: str, value: Any) -> dict:
+            with self.cv:
+                state = apply_command(self.clock, cmd, value, on_seek if seekable else None)
+                state["progress"] = min(self.progress.values())
+                self.cv.notify_all()
+            return state
+        return ControlServer(self.session, self.run_id, self.sup_ep, handle)
+
+    def _on_progress(self, zs) -> None:
         proc = str(zs.key_expr).rsplit("/", 1)[-1]
         (p,) = _Q.unpack(zs.payload.to_bytes())
-        with st.cv:
-            if p > st.progress.get(proc, -1):
-                st.progress[proc] = p
-                st.reported_at[proc] = monotonic_ns()
-            st.cv.notify_all()
+        with self.cv:
+            if p > self.progress.get(proc, -1):
+                self.progress[proc] = p
+                self.reported_at[proc] = monotonic_ns()
+            self.cv.notify_all()
 
-    def on_error(zs) -> None:
-        msg = json.loads(zs.payload.to_bytes())
-        with st.cv:
-            if st.error is None:
-                st.error = msg.get("message") or "worker failed"
-                st.error_component = msg.get("component")
-                st.fail_tick = msg.get("tick")
-            st.cv.notify_all()
+    def _on_error(self, zs) -> None:
+        self._note_error(json.loads(zs.payload.to_bytes()))
 
-    def on_live(zs) -> None:
+    def _note_error(self, report: dict) -> None:
+        with self.cv:
+            if self.error is None:
+                self.error = dict(report, message=report.get("message") or "a worker failed")
+            self.cv.notify_all()
+
+    def _on_torndown(self, zs) -> None:
+        with self.cv:
+            self.torndown[str(zs.key_expr).rsplit("/", 1)[-1]] = json.loads(zs.payload.to_bytes())
+            self.cv.notify_all()
+
+    def _on_live(self, zs) -> None:
         import zenoh
         parts = str(zs.key_expr).split("/")
-        with st.cv:
+        with self.cv:
             if zs.kind == zenoh.SampleKind.DELETE:
-                st.lost.append((parts[-2], parts[-1]))
+                self.lost.append((parts[-2], parts[-1]))
             else:
-                st.alive.add(parts[-1])
-            st.cv.notify_all()
+                self.alive.add(parts[-1])
+            self.cv.notify_all()
 
-    def on_ready(zs) -> None:
+    def _on_ready(self, zs) -> None:
         import zenoh
-        proc = str(zs.key_expr).rsplit("/", 1)[-1]
-        with st.cv:
+        with self.cv:
             if zs.kind == zenoh.SampleKind.PUT:
-                st.ready.add(proc)
-            st.cv.notify_all()
+                self.ready_tokens.add(str(zs.key_expr).rsplit("/", 1)[-1])
+            self.cv.notify_all()
 
-    subs = [session.declare_subscriber(ctl_key(run_id, "progress/*"), on_progress),
-            session.declare_subscriber(ctl_key(run_id, "error"), on_error),
-            liv.declare_subscriber(live_key(run_id, "*", "*"), on_live, history=True),
-            liv.declare_subscriber(ready_key(run_id, "*"), on_ready, history=True)]
-    info = recorder_info(graph, run_id, clk.mode, argv)
-    info.pop("topics")
-    from .control import ControlServer, apply_command
-    seekable = any(getattr(c.cls, "seekable", False) for c in graph.components.values())
+    # ----- the run ---------------------------------------------------------------------------
+    def execute(self, *, on_start: Any = None, start_paused: bool = False) -> RunResult:
+        status, errors = "completed", []
+        with Signals() as self.sig:
+            self._open()
+            try:
+                try:
+                    self.start()
+                    self.wait_ready()
+                    if on_start is not None:
+                        on_start(self.run_id)
+                    self.run_ticks(start_paused)
+                except RunError as exc:
+                    status, errors = exc.status, [str(exc)]
+                    with self.cv:
+                        if self.error is None:
+                            self.error = {"message": str(exc), "component": exc.component, "tick": None}
+                res = self._result(status, errors)
+                self.stop(res)
+            finally:
+                self._close()
+        return res
 
-    def on_seek(k0: int, start_ns: int) -> None:
-        event_pub.put(json.dumps({"kind": "rebase", "data": {"from_tick": k0, "start_ns": start_ns}}).encode())
+    def _result(self, status: str, errors: list[str]) -> RunResult:
+        wall = (monotonic_ns() - self.t0) / 1e9
+        self.prog.close()
+        ticks = min(self.progress.values()) + 1 if self.progress else 0
+        graph = self.graph
+        by = {",".join(self.groups.get(p, [p])) + (f"@{graph.host_of(p)}" if graph.hosts else ""): n
+              for p, n in sorted(self.late_by.items())}
+        res = RunResult(self.run_id, status, ticks, ticks * self.clk.period_ns / 1e9, wall, None,
+                        overruns=self.clock.overruns.count, worst_overrun_ms=self.clock.overruns.worst_ns / 1e6,
+                        overruns_by_component=by, error=errors[0] if errors else None, processes=len(self.procs),
+                        errors=list(errors))
+        return res
 
-    def handle(cmd: str, value: Any) -> dict:
-        with st.cv:
-            state = apply_command(clock, cmd, value, on_seek if seekable else None)
-            state["progress"] = min(st.progress.values())
-            st.cv.notify_all()
-        return state
-    ctl = ControlServer(session, run_id, sup_ep, handle)
-    result = None
-    def on_line(proc: str, line: str) -> None:   # a local worker's word on its stdout
-        if line == "ready":
-            with st.cv:
-                st.said_ready.add(proc)
-                st.cv.notify_all()
+    def start(self) -> None:
+        info = recorder_info(self.graph, self.run_id, self.clk.mode, self.argv)
+        info.pop("topics")
+        self.children.start({p: self.groups[p] for p in self.local}, self.run_id, self.python)
+        specs = {p: worker_spec(self.graph, p, run_id=self.run_id, record_path=self.record_path, info=info,
+                                start_timeout=self.start_timeout, tick_timeout=self.tick_timeout)
+                 for p in self.local}
+        deadline = monotonic_ns() + int(self.start_timeout * 1e9)
+        try:
+            start_in_turn(self.children, specs, sup_ep=self.sup_ep, mesh=self.mesh, deadline_ns=deadline,
+                          check=self.check, on_timeout=self._late_endpoint)
+        finally:
+            release(self.children, [p for p in self.local if self.children[p].endpoint is None])
+        self.ready_deadline = deadline
 
-    def settle() -> None:
+    def _late_endpoint(self, child: Child) -> str:
+        where = self.children.where_stuck(child, self.run_id)
+        self.children.kill(child, "it did not start")
+        return (f"start timeout ({self.start_timeout:g} s): {child.describe()} did not open its zenoh "
+                f"session{where}")
+
+    def wait_ready(self) -> None:
+        """Until every process has set its components up and sees every component."""
+        polled = monotonic_ns()
+        with self.cv:
+            while True:
+                self.check()
+                ready = self._ready()
+                if len(ready) >= len(self.procs):
+                    return
+                if monotonic_ns() > self.ready_deadline:
+                    raise RunError(self._late_ready(ready))
+                self.cv.wait(0.05)
+                if monotonic_ns() - polled > 1_000_000_000:   # a fallback query now and then
+                    polled = monotonic_ns()
+                    self._poll_tokens()
+
+    def _ready(self) -> set[str]:
         """A local worker that said it is ready is, once its tokens reached us: it declared its
         subscribers (horizon, stop, ...) before them on the same link, so we know those by then
-        (the pipe alone could overtake them)."""
-        for p in st.said_ready - st.ready:
-            if all(c in st.alive for c in groups[p]):
-                st.ready.add(p)
+        (the pipe alone could overtake them).  A remote one says it with a token."""
+        out = set(self.ready_tokens)
+        for c in self.children:
+            if c.ready and all(n in self.alive for n in c.components):
+                out.add(c.proc)
+        return out
 
-    mesh = not (hs or connect or listen)
-    with _Signals() as sig:
-        try:
-            spawn_workers(graph, local, run_id=run_id, sup_ep=sup_ep, record_path=record_path, info=info,
-                          start_timeout=start_timeout, python=python, workers=workers, logs=logs,
-                          mesh=mesh, on_line=on_line)
-            # ---- wait until every process is ready ------------------------------------------
-            deadline = monotonic_ns() + int(start_timeout * 1e9)
-            polled = monotonic_ns()
-            with st.cv:
-                while True:
-                    settle()
-                    if len(st.ready) >= len(procs):
-                        break
-                    dead = _dead(workers)
-                    if st.error or dead or sig.received is not None:
-                        break
-                    if monotonic_ns() > deadline:
-                        missing = sorted(set(procs) - st.ready)
-                        comps = [c for p in missing for c in groups[p] if c not in st.alive]
-                        if comps:   # those never announced; else: announced, but their peers not seen
-                            missing = sorted({graph.components[c].process for c in comps})
-                        else:
-                            comps = [c for p in missing for c in groups[p]]
-                        where = ""
-                        if graph.hosts:
-                            where = " (on host(s) " + ", ".join(sorted({graph.host_of(p) or "?" for p in missing})) + ")"
-                        stuck = "".join(_where_stuck(p, workers[p], logs[p], run_id) for p in missing if p in workers)
-                        for p in missing:   # stuck: they would not hear the stop either
-                            if p in workers and workers[p].poll() is None:
-                                workers[p].kill()
-                        raise _Abort(f"start timeout ({start_timeout:g} s): component(s) "
-                                     f"{', '.join(comps)}{where} did not announce themselves{stuck}")
-                    st.cv.wait(0.05)
-                    if monotonic_ns() - polled > 1_000_000_000:   # a fallback query now and then
-                        polled = monotonic_ns()
-                        st.cv.release()
-                        try:   # the tokens of the mesh's workers, or the ready tokens of clients
-                            found = poll_tokens(session, live_key(run_id, "*", "*") if mesh
-                                                else ready_key(run_id, "*"), 0.3)
-                        finally:
-                            st.cv.acquire()
-                        if mesh:
-                            st.alive.update(k.rsplit("/", 1)[-1] for k in found)
-                        else:
-                            st.ready.update(k.rsplit("/", 1)[-1] for k in found)
-            # ---- run ------------------------------------------------------------------------
-            if on_start is not None:
-                on_start(run_id)
-            clock.start()
-            if start_paused:
-                clock.pause()
-            t0 = monotonic_ns()
-            published = -1
-            last_seen = -1
-            last_change = monotonic_ns()
-            n = clk.n_ticks
-            quarter = max(1, clk.window // 4)
-            while True:
-                with st.cv:
-                    if sig.received is not None:
-                        status = "interrupted"
-                        error = f"interrupted by {signal.Signals(sig.received).name}"
-                        break
-                    if st.error is not None:
-                        raise _Abort(st.error)
-                    dead = _dead(workers)
-                    if st.lost and not dead:
-                        proc = st.lost[0][0]
-                        w = workers.get(proc)
-                        try:   # the token went first; give the exit status a moment to show
-                            code = w.wait(0.5) if w else None
-                        except subprocess.TimeoutExpired:
-                            code = None
-                        if code != 0:   # and the worker's own report, if it sent one
-                            grace = monotonic_ns() + 300_000_000
-                            while st.error is None and monotonic_ns() < grace:
-                                st.cv.wait(0.05)
-                        if st.error is not None:
-                            raise _Abort(st.error)
-                        why = _describe_exit(code) if code is not None else "lost its liveliness token"
-                        where = f"host {graph.host_of(proc)!r}, " if graph.hosts else ""
-                        pid = f", pid {w.pid}" if w else ""
-                        raise _Abort(f"{_who(groups[proc])} ({where}process {proc!r}{pid}) {why}", groups[proc][0])
-                    if dead:
-                        proc, code = dead[0]
-                        if code != 0 and st.error is None:   # its own report may still be on the way
-                            grace = monotonic_ns() + 500_000_000
-                            while st.error is None and monotonic_ns() < grace:
-                                st.cv.wait(0.05)
-                            if st.error is not None:
-                                raise _Abort(st.error)
-                        raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid "
-                                     f"{workers[proc].pid}) {_describe_exit(code)}{_tail(logs[proc])}",
-                                     groups[proc][0])
-                    low = min(st.progress.values())
-                    if low >= n - 1:
-                        break
-                    now_ns = monotonic_ns()
-                    if low != last_seen or clock.paused:
-                        last_change = now_ns
-                    elif tick_timeout and now_ns - last_change > tick_timeout * 1e9:
-                        behind = sorted(p for p, v in st.progress.items() if v == low)
-                        where = [f"{p!r}" + (f" on host {graph.host_of(p)!r}" if graph.hosts else "") for p in behind]
-                        raise _Abort(f"no tick completed for {tick_timeout:g} s: process(es) {', '.join(where)} "
-                                     f"({', '.join(c for p in behind for c in groups[p])}) stuck after tick {low}",
-                                     groups[behind[0]][0])
-                    if low != last_seen:
-                        last_seen = low
-                        prog.update(low + 1, clock.overruns.count)
-                        for k, late in clock.completed(low):
-                            laggard = max(st.reported_at, key=st.reported_at.get) if st.reported_at else "?"
-                            st.late_by[laggard] = st.late_by.get(laggard, 0) + 1
-                            event_pub.put(json.dumps({"kind": "overrun", "data": {
-                                "tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
-                                "seq": clock.overruns.count - 1}}).encode())
-                    h = clock.horizon(low)
-                    if h > published and (h - published >= quarter or clock.realtime or h >= n - 1
-                                          or published < 0):
-                        published = h
-                        horizon_pub.put(_Q.pack(h))
-                    if clock.realtime:
-                        nxt = clock.next_release_ns()
-                        wait = 0.1 if nxt is None else max(0.0, min(0.1, (nxt - monotonic_ns()) / 1e9))
-                    else:
-                        wait = 0.1
-                    st.cv.wait(wait)
-        except _Abort as exc:
-            status, error = "failed", str(exc)
-            st.error_component = st.error_component or exc.component
+    def _poll_tokens(self) -> None:
+        key = live_key(self.run_id, "*", "*") if self.mesh else ready_key(self.run_id, "*")
+        self.cv.release()
+        try:   # the tokens of the mesh's workers, or the ready tokens of clients
+            found = poll_tokens(self.session, key, 0.3)
         finally:
-            wall = (monotonic_ns() - t0) / 1e9
-            prog.close()
-            ticks = min(st.progress.values()) + 1 if st.progress else 0
-            result = RunResult(run_id, status, ticks, ticks * clk.period_ns / 1e9, wall, record_path,
-                               overruns=clock.overruns.count, worst_overrun_ms=clock.overruns.worst_ns / 1e6,
-                               overruns_by_component={
-                                   ",".join(groups.get(p, [p])) + (f"@{graph.host_of(p)}" if graph.hosts else ""): n
-                                   for p, n in sorted(st.late_by.items())},
-                               error=error, processes=len(procs))
-            try:
-                stop_pub.put(json.dumps({"status": status, "summary": result.summary(),
-                                         "fail_tick": st.fail_tick}).encode())
-            except Exception:
-                pass
-            _reap(workers, timeout=5.0)
-            for w in workers.values():
-                if w.returncode not in (0, None) and result.status == "completed":
-                    result.status = "failed"
-                    result.error = f"a worker exited with status {w.returncode}"
-            for s in subs:
+            self.cv.acquire()
+        if self.mesh:
+            self.alive.update(k.rsplit("/", 1)[-1] for k in found)
+        else:
+            self.ready_tokens.update(k.rsplit("/", 1)[-1] for k in found)
+
+    def _late_ready(self, ready: set[str]) -> str:
+        """Why the processes not ready are late: a component still in its setup (and where it is
+        stuck), or components that never announced themselves."""
+        late = [p for p in self.procs if p not in ready]
+        parts = []
+        for p in late:
+            c = self.children.by_proc.get(p)
+            if c is not None and c.phase is not None:
+                name, phase = c.phase
+                where = self.children.where_stuck(c, self.run_id)
+                self.children.kill(c, "it did not start")
+                parts.append(f"component {name!r} (process {p!r}, pid {c.pid}) did not return from {phase}{where}")
+        if not parts:
+            comps = [n for p in late for n in self.groups[p] if n not in self.alive]
+            if comps:   # those never announced; else: announced, but their peers not seen
+                late = sorted({self.graph.components[n].process for n in comps})
+            else:
+                comps = [n for p in late for n in self.groups[p]]
+            where = ""
+            if self.graph.hosts:
+                where = " (on host(s) " + ", ".join(sorted({self.graph.host_of(p) or "?" for p in late})) + ")"
+            stuck = ""
+            for p in late:   # a local one that never announced itself is stuck: it would not hear the stop
+                c = self.children.by_proc.get(p)
+                if c is not None and not all(n in self.alive for n in c.components):
+                    stuck += f"; process {p!r} (pid {c.pid})" + (self.children.where_stuck(c, self.run_id)[1:]
+                                                                  or " is gone")
+                    self.children.kill(c, "it did not start")
+            parts.append(f"component(s) {', '.join(comps)}{where} did not announce themselves{stuck}")
+        return f"start timeout ({self.start_timeout:g} s): " + "; ".join(parts)
+
+    def check(self) -> None:
+        """Raise RunError when the run must end now (called with ``cv`` held)."""
+        if self.sig.received is not None:
+            status, msg = interrupted_status(self.sig.received)
+            raise RunError(msg, status=status)
+        if self.error is not None:
+            raise RunError(self.error["message"], component=self.error.get("component"))
+        dead = self.children.dead()
+        if dead:
+            self._dead(dead[0])
+        now = monotonic_ns()
+        if now - self._looked_stopped > 200_000_000:
+            self._looked_stopped = now
+            for c in self.children.stopped():
+                c.killed = "stopped"
+                _wake_to_end(c)
+                raise RunError(f"{c.describe(self._host_of(c.proc))} was stopped (SIGSTOP)", component=c.components[0])
+        if self.lost:
+            self._lost(*self.lost[0])
+
+    def _host_of(self, proc: str) -> str | None:
+        return self.graph.host_of(proc) if self.graph.hosts else None
+
+    def _grace(self, done: Any, seconds: float) -> None:
+        deadline = monotonic_ns() + int(seconds * 1e9)
+        while not done() and monotonic_ns() < deadline:
+            self.cv.wait(0.02)
+
+    def _dead(self, c: Child) -> None:
+        # its last words on the pipe come before the end of the pipe
+        self._grace(lambda: c.eof or self.error is not None, 0.5)
+        if self.error is not None:
+            raise RunError(self.error["message"], component=self.error.get("component"))
+        raise RunError(f"{c.describe(self._host_of(c.proc))} {self.children.exit_text(c)}", component=c.components[0])
+
+    def _lost(self, proc: str, comp: str) -> None:
+        c = self.children.by_proc.get(proc)
+        if c is not None:   # the token went first; give the exit and the worker's report a moment
+            self._grace(lambda: c.popen.poll() is not None or self.error is not None, 0.8)
+            if self.error is not None:
+                raise RunError(self.error["message"], component=self.error.get("component"))
+            if c.popen.poll() is not None:
+                self._dead(c)
+        where = f"host {self.graph.host_of(proc)!r}, " if self.graph.hosts else ""
+        pid = f", pid {c.pid}" if c is not None else ""
+        raise RunError(f"{who(self.groups.get(proc, [comp]))} ({where}process {proc!r}{pid}) lost its "
+                       "liveliness token (not responding)", component=comp)
+
+    def run_ticks(self, start_paused: bool) -> None:
+        """Grant the horizon until every process has completed the last tick."""
+        clock, n = self.clock, self.clk.n_ticks
+        clock.start()
+        if start_paused:
+            clock.pause()
+        self.t0 = monotonic_ns()
+        published = last_seen = -1
+        last_change = monotonic_ns()
+        quarter = max(1, self.clk.window // 4)
+        # the workers name a call that does not return; this names a stall without one
+        stall_ns = int((self.tick_timeout + 2.0) * 1e9) if self.tick_timeout else None
+        with self.cv:
+            while True:
+                self.check()
+                low = min(self.progress.values())
+                if low >= n - 1:
+                    return
+                now_ns = monotonic_ns()
+                if low != last_seen or clock.paused:
+                    last_change = now_ns
+                elif stall_ns and now_ns - last_change > stall_ns:
+                    raise RunError(self._stalled(low))
+                if low != last_seen:
+                    last_seen = low
+                    self.prog.update(low + 1, clock.overruns.count)
+                    self._overruns(low)
+                h = clock.horizon(low)
+                if h > published and (h - published >= quarter or clock.realtime or h >= n - 1 or published < 0):
+                    published = h
+                    self.horizon_pub.put(_Q.pack(h))
+                wait = 0.1
+                if clock.realtime:
+                    nxt = clock.next_release_ns()
+                    wait = 0.1 if nxt is None else max(0.0, min(0.1, (nxt - monotonic_ns()) / 1e9))
+                self.cv.wait(wait)
+
+    def _stalled(self, low: int) -> str:
+        behind = sorted(p for p, v in self.progress.items() if v == low)
+        where = [f"{p!r}" + (f" on host {self.graph.host_of(p)!r}" if self.graph.hosts else "") for p in behind]
+        return (f"no tick completed for {self.tick_timeout + 2.0:g} s: process(es) {', '.join(where)} "
+                f"({', '.join(c for p in behind for c in self.groups[p])}) stuck after tick {low}")
+
+    def _overruns(self, low: int) -> None:
+        clk = self.clk
+        for k, late in self.clock.completed(low):
+            laggard = max(self.reported_at, key=self.reported_at.get) if self.reported_at else "?"
+            self.late_by[laggard] = self.late_by.get(laggard, 0) + 1
+            self.event_pub.put(json.dumps({"kind": "overrun", "data": {
+                "tick": k, "late_ns": late, "t": clk.start_ns + k * clk.period_ns,
+                "seq": self.clock.overruns.count - 1}}).encode())
+
+    # ----- the end ---------------------------------------------------------------------------
+    def stop(self, res: RunResult) -> None:
+        """Tell every worker how the run ended; gather their teardowns into ``res``; hand the
+        recorder the final summary; reap."""
+        fail_tick = (self.error or {}).get("tick")
+        stop = json.dumps({"status": res.status, "summary": res.summary(), "fail_tick": fail_tick})
+        self.children.tell_all("stop " + stop)
+        try:   # for the other hosts, which tell their own workers
+            self.stop_pub.put(stop.encode())
+        except Exception:
+            pass
+        self._await_teardowns()
+        with self.cv:
+            for proc in self.procs:
+                rep = self.torndown.get(proc) or {}
+                for e in rep.get("errors", []):
+                    res.fail(e)
+                if rep.get("progress") is not None:   # fresher than its last progress report
+                    self.progress[proc] = max(self.progress[proc], int(rep["progress"]))
+            res.ticks = min(self.progress.values()) + 1 if self.progress else 0
+            res.sim_time_s = res.ticks * self.clk.period_ns / 1e9
+        final = json.dumps({"summary": res.summary()})
+        self.children.tell_all("final " + final)
+        try:
+            self.final_pub.put(final.encode())
+        except Exception:
+            pass
+        rec = next((c for c in self.children if RECORDER in c.components and c.has_spec), None)
+        if rec is not None:
+            with self.cv:   # the recorder's word on closing the log
+                self._grace(lambda: rec.closed is not None or rec.eof, 7.0)
+                if rec.closed and rec.closed.get("error"):
+                    res.fail(rec.closed["error"])
+        self.children.reap(3.0)
+        for c in self.children:
+            code = c.popen.returncode
+            if code not in (0, None) and not c.killed and res.status == "completed":
+                res.fail(f"{c.describe()} {self.children.exit_text(c)}")
+        res.log, res.log_note = log_state(self.record_path)
+
+    def _await_teardowns(self) -> None:
+        """Until every started process has reported its teardown (SIGTERM to a local one that is
+        late: a step that never returns may keep zenoh's stop from it)."""
+        with self.cv:
+            for c in self.children:
+                if c.torndown is not None:
+                    self.torndown.setdefault(c.proc, c.torndown)
+            started = {p for p in self.procs if any(n in self.alive for n in self.groups[p])}
+            started |= {c.proc for c in self.children if c.has_spec}
+
+            def done() -> bool:
+                for c in self.children:
+                    if c.torndown is not None:
+                        self.torndown.setdefault(c.proc, c.torndown)
+                return all(p in self.torndown or (p in self.children and self.children[p].eof)
+                           for p in started)
+            self._grace(done, TEARDOWN_GRACE_S)
+            if not done():
+                for c in self.children:
+                    if c.proc not in self.torndown and c.popen.poll() is None:
+                        _terminate(c)
+                self._grace(done, TEARDOWN_WAIT_S - TEARDOWN_GRACE_S)
+
+    def _close(self) -> None:
+        try:
+            self.children.reap(3.0)
+        finally:
+            self.ctl.close()
+            for d in reversed(self._decl):
                 try:
-                    s.undeclare()
+                    d.undeclare()
                 except Exception:
                     pass
-            ctl.close()
-            sup_token.undeclare()
-            if run_token is not None:
-                run_token.undeclare()
-            session.close()
-            for f in logs.values():
-                f.close()
-    return result
+            self.session.close()
+            self.children.close()
 
 
-class _Abort(Exception):
-    def __init__(self, message: str, component: str | None = None):
-        super().__init__(message)
-        self.component = component
-
-
-def spawn_workers(graph: Graph, local: list[str], *, run_id: str, sup_ep: str,
-                  record_path: pathlib.Path | None, info: dict, start_timeout: float, python: str | None,
-                  workers: dict, logs: dict, mesh: bool = True, on_line: Any = None) -> None:
-    """Start the workers of the placement groups ``local``; each connects to ``sup_ep`` and, with
-    ``mesh``, to the workers started before it (one direct link per pair).  Behind a router-mode
-    session (hosts, --connect) the workers are zenoh clients of that router: peers behind a router
-    left a worker's token unseen now and then.  ``on_line(process, line)`` gets each line a
-    worker prints after its endpoint (``ready``), from a thread of its own."""
-    groups = graph.processes()
-    host = "127.0.0.1"
-    specs = {}
-    for proc in local:   # every interpreter starts (imports) at once ...
-        specs[proc] = {"run_id": run_id, "process": proc, "components": groups[proc],
-                       "graph_text": graph.text, "graph_file": graph.file,
-                       "base_dir": str(graph.base_dir),
-                       "record_path": str(record_path) if record_path and RECORDER in groups[proc] else None,
-                       "recorder_info": info if RECORDER in groups[proc] else None,
-                       "start_timeout": start_timeout + 2.0, "cpus": list(graph.cpus.get(proc, ())),
-                       "host": host}
-        logs[proc] = tempfile.TemporaryFile(mode="w+b")
-        cmd = [python or sys.executable, "-m", "dataflow.worker", "--run-id", run_id,
-               "--process", proc, "--components", ",".join(groups[proc])]
-        env = dict(os.environ)
-        prepare_runtime_env(env)
-        env["PYTHONPATH"] = os.pathsep.join([str(pathlib.Path.cwd())] + [p for p in sys.path if p])
-        workers[proc] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                         stderr=logs[proc], env=env, start_new_session=True)
-    # ... and they open their sessions in turn: each picks its own free port, connects to the
-    # supervisor and to every worker before it (one link a pair, and no two runs can ever
-    # fight over a port chosen for them), makes all its zenoh declarations, and only then says
-    # where it listens.  So the start-up declarations of two processes never overlap a
-    # connection between them (zenoh 1.10.2 deadlocks there now and then: transport.wait_peers).
-    endpoints: list[str] = []
-    deadline = monotonic_ns() + int(start_timeout * 1e9)
-    for proc in local:
-        w = workers[proc]
-        spec = dict(specs[proc], connect=[sup_ep] + (endpoints if mesh else []),
-                    mode="peer" if mesh else "client")
-        try:
-            w.stdin.write(json.dumps(spec).encode())
-            w.stdin.close()
-        except BrokenPipeError:
-            pass
-        lines = _Lines(w)
-        line = lines.next(deadline)
-        if line is None or not line.startswith("endpoint "):
-            try:
-                code = w.wait(2.0)
-            except subprocess.TimeoutExpired:
-                code = None
-            raise _Abort(f"{_who(groups[proc])} (process {proc!r}, pid {w.pid}) "
-                         + (f"{_describe_exit(code)}{_tail(logs[proc])}" if code is not None
-                            else f"did not open its zenoh session within {start_timeout:g} s"
-                                 f"{_where_stuck(proc, w, logs[proc], run_id)}"),
-                         groups[proc][0])
-        endpoints.append(line.split(" ", 1)[1])
-        if on_line is not None:
-            threading.Thread(target=lines.pump, args=(lambda ln, p=proc: on_line(p, ln),),
-                             name=f"dataflow-lines-{proc}", daemon=True).start()
-
-
-class _Lines:
-    """The lines a worker prints on its stdout."""
-
-    def __init__(self, w: subprocess.Popen):
-        self.w = w
-        self.buf = b""
-        self.eof = False
-
-    def next(self, deadline_ns: int) -> str | None:
-        """The next line (None at the end of the pipe, or if the deadline passed first)."""
-        import select
-        while b"\n" not in self.buf:
-            left = (deadline_ns - monotonic_ns()) / 1e9
-            if self.eof or left <= 0:
-                return None
-            try:
-                ready, _, _ = select.select([self.w.stdout], [], [], min(left, 0.5))
-                chunk = os.read(self.w.stdout.fileno(), 4096) if ready else None
-            except (OSError, ValueError):   # closed meanwhile
-                chunk = b""
-            if chunk is None:
-                continue
-            if not chunk:
-                self.eof = True
-                return None
-            self.buf += chunk
-        line, self.buf = self.buf.split(b"\n", 1)
-        return line.decode(errors="replace").strip()
-
-    def pump(self, fn: Any) -> None:
-        """Hand every further line to ``fn`` until the worker closes its stdout."""
-        while not self.eof:
-            line = self.next(monotonic_ns() + 3_600_000_000_000)
-            if line is not None:
-                fn(line)
-
-
-def _where_stuck(proc: str, w: subprocess.Popen, log: Any, run_id: str, wait_s: float = 2.0) -> str:
-    """Where a live worker that is late to start is stuck: it dumps every thread's Python stack
-    to its stderr on SIGUSR1 (faulthandler).  The innermost frame of its main thread, for the
-    error line, and the whole dump saved to a file named there.  "" when it is gone."""
-    if w.poll() is not None:
-        return ""
+def _terminate(c: Child) -> None:
     try:
-        log.flush()
-        start = os.fstat(log.fileno()).st_size
-        os.kill(w.pid, signal.SIGUSR1)
+        c.popen.terminate()
     except OSError:
-        return ""
-    deadline = monotonic_ns() + int(wait_s * 1e9)
-    dump, size, still = "", start, 0
-    while monotonic_ns() < deadline:   # bounded: until the dump is whole and stops growing
-        threading.Event().wait(0.02)
-        now = os.fstat(log.fileno()).st_size
-        if now == size and "<module>" in dump:
-            still += 1
-            if still >= 3:
-                break
-        else:
-            still = 0
-        size = now
-        # pread: the worker writes through the same open file, whose offset must not move
-        dump = os.pread(log.fileno(), max(0, now - start), start).decode(errors="replace")
-    main = _main_thread_frame(dump)
-    if not main:
-        return f"; process {proc!r} (pid {w.pid}) did not dump its stacks"
-    path = pathlib.Path(tempfile.gettempdir()) / f"dataflow-{run_id}-{proc}.stacks.txt"
+        pass
+
+
+def _wake_to_end(c: Child) -> None:
+    """A stopped worker: SIGTERM, then SIGCONT, so that it wakes up and ends as on any stop (its
+    components torn down, its log closed)."""
+    import signal as _signal
     try:
-        path.write_text(dump)
-        saved = f" (all threads: {path})"
+        c.popen.terminate()
+        c.popen.send_signal(_signal.SIGCONT)
     except OSError:
-        saved = ""
-    return f"; process {proc!r} (pid {w.pid}) is stuck at {main}{saved}"
+        pass
 
-
-def _main_thread_frame(dump: str) -> str:
-    """``file:line in function: source`` of the innermost frame of the main thread (the one
-    that runs a ``<module>``) in a faulthandler dump, leaving out the standard library's."""
-    import linecache
-    import re
-    import sysconfig
-    stdlib = sysconfig.get_paths()["stdlib"]
-    for block in dump.split("\n\n"):
-        frames = re.findall(r'File "([^"]+)", line (\d+) in (\S+)', block)
-        if any(f[2] == "<module>" for f in frames):
-            ours = [f for f in frames if not (f[0].startswith(stdlib) or f[0].startswith("<"))]
-            file, line, fn = (ours or frames)[0]
-            src = linecache.getline(file, int(line)).strip()
-            short = "/".join(pathlib.Path(file).parts[-2:])
-            return f"{short}:{line} in {fn}" + (f": {src[:100]}" if src else "")
-    return ""
-
-
-def _who(names: list[str]) -> str:
-    if len(names) == 1:
-        return f"component {names[0]!r}"
-    return "components " + ", ".join(repr(n) for n in names)
-
-
-def _dead(workers: dict[str, subprocess.Popen]) -> list[tuple[str, int]]:
-    return [(p, w.returncode) for p, w in workers.items() if w.poll() is not None]
-
-
-def _tail(f: Any) -> str:
-    try:
-        f.flush()
-        f.seek(0)
-        lines = [ln for ln in f.read().decode(errors="replace").splitlines() if ln.strip()]
-    except Exception:
-        return ""
-    return f": {lines[-1].strip()}" if lines else ""
-
-
-def _reap(workers: dict[str, subprocess.Popen], timeout: float) -> None:
-    deadline = monotonic_ns() + int(timeout * 1e9)
-    for w in workers.values():
-        left = max(0.0, (deadline - monotonic_ns()) / 1e9)
-        try:
-            w.wait(left)
-        except subprocess.TimeoutExpired:
-            w.kill()
-            w.wait(5)

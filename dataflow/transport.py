@@ -142,9 +142,9 @@ def open_listening(host: str = "127.0.0.1", connect: list[str] | None = None, at
     raise RuntimeError(f"cannot listen on {host}: {last}")
 
 
-def wait_peers(session: Any, n: int, timeout: float) -> int:
-    """Wait until ``session`` has a transport to ``n`` peers (or ``timeout`` [s] passed); the
-    number it has.
+def wait_peers(session: Any, n: int, timeout: float, stop: threading.Event | None = None) -> int:
+    """Wait until ``session`` has a transport to ``n`` peers (or ``timeout`` [s] passed, or
+    ``stop`` is set); the number it has.
 
     With ``scouting/delay`` 0, a peer's open returns before its ``connect`` endpoints are
     connected: zenoh dials them in the background.  Declaring meanwhile races zenoh's own set-up
@@ -162,7 +162,7 @@ def wait_peers(session: Any, n: int, timeout: float) -> int:
             have = len(set(session.info.peers_zid()))
         except Exception:   # pragma: no cover - a closing session
             return have
-        if have >= n or time.monotonic() >= deadline:
+        if have >= n or time.monotonic() >= deadline or (stop is not None and stop.is_set()):
             return have
         threading.Event().wait(0.001)
 

@@ -1,12 +1,18 @@
 """A worker process: hosts the components of one placement group.
 
-Started by the supervisor as ``python -m dataflow.worker --run-id ID --process NAME
---components a,b`` (so ``ps`` shows what it runs), with its spec as JSON on stdin; it prints
-``endpoint tcp/...`` on stdout once its session is connected and declared, then ``ready`` once it
-sees every component of the graph.  SIGUSR1 dumps its threads' stacks to stderr.  It executes
-inside zenoh's callbacks: a sample or a horizon update arrives, the ready steps run at once and
-publish, so a hop costs one delivery and no thread hand-off.  Any exception is caught (zenoh would
-print and swallow it), reported on ``_ctl/error`` and ends the run.
+Started by the supervisor (or a follower host) as ``python -m dataflow.worker --run-id ID
+--process NAME --components a,b`` (so ``ps`` shows what it runs), with its spec as JSON on stdin.
+It says how it is doing on stdout, one line at a time (the protocol is in
+:mod:`dataflow.children`): its endpoint once its session is connected and declared, each
+component's setup and reset as it calls them, ``ready`` once it sees every component of the
+graph, a failure at once, and how its teardown went.  SIGUSR1 dumps its threads' stacks to stderr.
+
+Threads: the *body* thread opens the session and sets the components up; steps run inside zenoh's
+callbacks (a sample or a horizon update arrives, the ready steps run at once and publish, so a
+hop costs one delivery and no thread hand-off); the *main* thread watches: it ends the worker on
+a stop, a failure, SIGTERM or a lost supervisor, names a call that does not return (the tick
+timeout), and tears the components down.  The recorder closes the log last, with the summary the
+supervisor sends once every process has torn down (so teardown errors are in the log).
 """
 
 from __future__ import annotations
@@ -23,17 +29,20 @@ import threading
 import traceback
 from typing import Any
 
-from .executor import Executor, StepError
+from .clock import monotonic_ns
+from .executor import Executor, Node, StepError, Watchdog, describe_exception
 from .graph import RECORDER, parse_graph
-from .runtime import RunError, build_nodes, start_components, _teardown
-from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening, open_session,
-                        poll_tokens, publisher, ready_key, wait_peers)
+from .runtime import RunError, build_nodes, close_recorder, start_components, teardown_components
 from .sample import Sample
+from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, live_key, open_listening,
+                        open_session, poll_tokens, publisher, ready_key, wait_peers)
 
 _Q = struct.Struct("<q")
 
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
 
+#: [s] how long the recorder waits for the supervisor's final summary before it closes the log
+FINAL_WAIT_S = 5.0
 
 # How samples reach the executor:
 #   callback: zenoh-python runs the plain callback on its own Python thread, which steps and puts
@@ -65,23 +74,31 @@ class Worker:
             info["topics"] = self.graph.topics
         self.nodes = build_nodes(self.graph, self.names, record_path=pathlib.Path(rec) if rec else None,
                                  info=info)
+        self.recorder = next((n for n in self.nodes if n.name == RECORDER), None)
         self.ex = Executor(self.nodes, self.n_ticks)
         self.ex.connect_local()
-        self.lock = threading.RLock()
+        self.lock = threading.RLock()      # held by whoever steps the executor
         self.horizon = -1
         self.reported = -1
-        self.finished = threading.Event()
-        self.quiet = threading.Event()    # never set: a timed wait
+        self.finished = threading.Event()  # stop, failure, SIGTERM or a lost supervisor
+        self.final = threading.Event()     # the supervisor's last word (the summary to log)
+        self.quiet = threading.Event()     # never set: a timed wait
         import queue as _queue
         self.q: _queue.SimpleQueue = _queue.SimpleQueue()
         self._thread = threading.Thread(target=self._loop, name="dataflow-executor", daemon=True)
         self.exit_code = EXIT_OK
-        self.failed = False       # an error was reported
+        # reentrant: the SIGTERM handler runs on the main thread, which may hold them
+        self._fail_lock = threading.RLock()
+        self._say_lock = threading.RLock()
+        self.failed: str | None = None    # our own failure, once reported
         self.stopped = False      # no more steps (tearing down)
         self.drain = False        # the run was aborted: let the recorder catch up first
         self.fail_tick: int | None = None   # the tick a component failed at, when known
-        self.set_up: list = []
+        self.stop_summary: dict | None = None
+        self.final_summary: dict | None = None
+        self.set_up: list[Node] = []
         self.session = None
+        self._declared: list = []
         self.types = self.graph.topics
 
     # ----- zenoh wiring ------------------------------------------------------------------------
@@ -102,39 +119,34 @@ class Worker:
             # the open returned before the links to the supervisor and the earlier workers are
             # up; declaring while zenoh sets them up can deadlock it (transport.wait_peers)
             timeout = float(s.get("start_timeout", 30.0))
-            have = wait_peers(self.session, len(s["connect"]), timeout)
+            have = wait_peers(self.session, len(s["connect"]), timeout, stop=self.finished)
+            if self.finished.is_set():
+                return
             if have < len(s["connect"]):
-                msg = (f"process {self.process!r} reached {have} of its {len(s['connect'])} peer(s) "
-                       f"within {timeout:g} s ({', '.join(s['connect'])})")
-                self.fail(None, msg)
-                raise RunError(msg)
+                raise RunError(f"process {self.process!r} reached {have} of its {len(s['connect'])} "
+                               f"peer(s) within {timeout:g} s ({', '.join(s['connect'])})")
         self._error_pub = publisher(self.session, ctl_key(self.run_id, "error"))
-        consumers = {}
+        self._torndown_pub = publisher(self.session, ctl_key(self.run_id, f"torndown/{self.process}"))
+        self._declare_data()
+        self._declared += [
+            self.session.declare_subscriber(ctl_key(self.run_id, "horizon"), self._on_horizon),
+            self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event)]
+        self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
+
+    def _declare_data(self) -> None:
+        consumers: dict[str, set] = {}
         for c in self.graph.components.values():
             for e in c.inputs:
                 consumers.setdefault(e.topic, set()).add(self.graph.components[c.name].process)
-        self._pubs = []
         for n in self.nodes:
             for out in n.out_list:
                 if consumers.get(out.topic, set()) - {self.process}:
                     pub = publisher(self.session, data_key(self.run_id, out.topic))
-                    self._pubs.append(pub)
-                    out.remote = self._sender(pub)
-        self._subs = []
+                    self._declared.append(pub)
+                    out.remote = _sender(pub)
         for topic in self.ex.remote_topics():
-            self._subs.append(self.session.declare_subscriber(data_key(self.run_id, topic),
-                                                              self._receiver(topic)))
-        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "horizon"), self._on_horizon))
-        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "stop"), self._on_stop))
-        self._subs.append(self.session.declare_subscriber(ctl_key(self.run_id, "event"), self._on_event))
-        self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
-
-    def _sender(self, pub):
-        put = pub.put
-
-        def send(tick: int, sample: Sample | None) -> None:
-            put(encode(tick, sample))
-        return send
+            self._declared.append(self.session.declare_subscriber(data_key(self.run_id, topic),
+                                                                  self._receiver(topic)))
 
     def _decode(self, topic: str, buf: bytes):
         mtype = self.types[topic]
@@ -154,6 +166,7 @@ class Worker:
             item = q.get()
             if item is None:
                 return
+            topic = None
             try:
                 with self.lock:
                     while True:
@@ -221,22 +234,34 @@ class Worker:
         except BaseException as exc:
             self._fail_exc(exc)
 
-    def _on_stop(self, zs) -> None:
-        try:
-            msg = json.loads(zs.payload.to_bytes())
-            with self.lock:
-                rec = next((n.comp for n in self.nodes if n.name == RECORDER), None)
-                if rec is not None and msg.get("summary"):
-                    rec.run_event("summary", msg["summary"])
-                if msg.get("status") != "completed":
-                    self.drain = True
-                    if msg.get("fail_tick") is not None:
-                        self.fail_tick = int(msg["fail_tick"])
-                    if not self.failed and msg.get("status") == "failed":
-                        self.exit_code = EXIT_FAILED
+    def hear_parent(self, stdin: Any) -> None:
+        """The parent's lines after the spec: ``stop {json}``, ``final {json}``; the end of the
+        pipe means it is gone (a thread of its own)."""
+        for raw in stdin:
+            kind, _, rest = raw.strip().partition(" ")
+            try:
+                msg = json.loads(rest) if rest else {}
+            except ValueError:
+                continue
+            if kind == "stop":
+                self._on_stop(msg)
+            elif kind == "final":
+                self.final_summary = msg.get("summary")
+                self.final.set()
+        if not self.finished.is_set():
+            self.exit_code = EXIT_ORPHANED
             self.finished.set()
-        except BaseException as exc:
-            self._fail_exc(exc)
+        self.final.set()
+
+    def _on_stop(self, msg: dict) -> None:
+        self.stop_summary = msg.get("summary")
+        if msg.get("status") != "completed":
+            self.drain = True
+            if msg.get("fail_tick") is not None:
+                self.fail_tick = int(msg["fail_tick"])
+            if self.failed is None and msg.get("status") == "failed":
+                self.exit_code = EXIT_FAILED
+        self.finished.set()
 
     def _on_event(self, zs) -> None:
         try:
@@ -255,6 +280,7 @@ class Worker:
         if zs.kind == zenoh.SampleKind.DELETE and not self.finished.is_set():
             self.exit_code = EXIT_ORPHANED
             self.finished.set()
+            self.final.set()
 
     # ----- running -----------------------------------------------------------------------------
     def _advance(self) -> None:
@@ -271,27 +297,30 @@ class Worker:
             self._progress_pub.put(_Q.pack(p))
 
     def _fail_exc(self, exc: BaseException) -> None:
-        self.fail(None, f"{type(exc).__name__}: {exc}", tb=traceback.format_exc())
+        self.fail(None, f"process {self.process!r}: internal error: {describe_exception(exc)}",
+                  tb=traceback.format_exc())
 
     def fail(self, component: str | None, message: str, tb: str | None = None, tick: int | None = None) -> None:
-        with self.lock:
-            if self.failed:
+        """Report a failure (the first one only), on the pipe and over zenoh, and end the worker.
+        It takes no lock a stuck step could hold: it is called from a signal handler too."""
+        with self._fail_lock:
+            if self.failed is not None:
                 return
-            self.failed = True
+            self.failed = message
             self.drain = True
-            self.fail_tick = tick if self.fail_tick is None else min(self.fail_tick, tick or self.fail_tick)
+            if tick is not None:
+                self.fail_tick = tick if self.fail_tick is None else min(self.fail_tick, tick)
             self.exit_code = EXIT_FAILED
-            rec = next((n.comp for n in self.nodes if n.name == RECORDER), None)
-            if rec is not None:   # the log says why, even if the supervisor's word never comes
-                rec.run_event("summary", {"status": "failed", "error": message})
         if tb:
             sys.stderr.write(tb)
         sys.stderr.write(f"{message}\n")
+        report = {"process": self.process, "component": component, "message": message, "tick": tick}
+        self.say("error " + json.dumps(report))
         try:
-            if not hasattr(self, "_error_pub"):   # failed before the session opened
-                return
-            self._error_pub.put(json.dumps({"process": self.process, "component": component,
-                                            "message": message, "tick": tick}).encode())
+            if hasattr(self, "_error_pub"):
+                self._error_pub.put(json.dumps(report).encode())
+        except Exception:
+            pass
         finally:
             self.finished.set()
 
@@ -299,8 +328,7 @@ class Worker:
         """The run was aborted: keep stepping while samples still come in, so the log holds every
         tick completed before the failure: when the failing tick is known, until the recorder has
         reached it; otherwise (a killed worker) until nothing moved for a while."""
-        from .clock import monotonic_ns
-        rec = next(n for n in self.nodes if n.name == RECORDER)
+        rec = self.recorder
         patience = 1_000_000_000 if self.fail_tick is not None else 300_000_000   # [ns] without progress
         now = monotonic_ns()
         end, last_move = now + int(limit_s * 1e9), now
@@ -317,95 +345,172 @@ class Worker:
             if now - last_move > patience:
                 return
 
-    def run(self) -> int:
-        lt = sup = None
-        tokens = []
+    def body(self) -> None:
+        """Open the session, declare, set the components up, and say ``ready`` once every
+        component of the graph is seen (the body thread)."""
+        self.say(f"thread {threading.get_ident()}")
         try:
             # Every declaration of this process, in one go, before it says where it listens: the
             # supervisor starts the next worker (which dials this one) only then, so no zenoh
             # declaration here overlaps another process's connection to this one.
             self.open()
+            if self.finished.is_set():   # the run ended before this worker was up
+                return
             liv = self.session.liveliness()
             for n in self.nodes:   # the tokens, then the liveliness subscribers
-                tokens.append(liv.declare_token(live_key(self.run_id, self.process, n.name)))
-            sup = liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor, history=True)
-            # ready once this process sees every component of the graph: their subscribers were
-            # declared before their tokens, so our publications now reach them
-            everyone = {(c.process, c.name) for c in self.graph.components.values()}
-            seen: set = set()
-            got_all = threading.Event()
-
-            def on_live(zs) -> None:
-                parts = str(zs.key_expr).split("/")
-                seen.add((parts[-2], parts[-1]))
-                if everyone <= seen:
-                    got_all.set()
-            lt = liv.declare_subscriber(live_key(self.run_id, "*", "*"), on_live, history=True)
-            self._say(f"endpoint {self.endpoint}")
+                self._declared.append(liv.declare_token(live_key(self.run_id, self.process, n.name)))
+            self._declared.append(liv.declare_subscriber(f"dataflow/{self.run_id}/_sup", self._on_supervisor,
+                                                         history=True))
+            seen = _Seen({(c.process, c.name) for c in self.graph.components.values()})
+            self._declared.append(liv.declare_subscriber(live_key(self.run_id, "*", "*"), seen.on_live,
+                                                         history=True))
+            self.say(f"endpoint {self.endpoint}")
             if DISPATCH == "queue":
                 self._thread.start()
-            try:   # set-up runs while the other workers start
-                start_components(self.nodes, self.set_up)
-            except RunError as exc:
-                self.fail(exc.component, str(exc))
-                raise
-            timeout = float(self.spec.get("start_timeout", 30.0))
-            from .clock import monotonic_ns
-            deadline = monotonic_ns() + int(timeout * 1e9)
-            polled = monotonic_ns()
-            while not (got_all.is_set() or self.finished.is_set()) and monotonic_ns() < deadline:
-                got_all.wait(0.05)          # a failure or a stop while starting ends the wait too
-                if not got_all.is_set() and monotonic_ns() - polled > 1_000_000_000:
-                    polled = monotonic_ns()   # a fallback query, in case a declaration was missed
-                    for k in poll_tokens(self.session, live_key(self.run_id, "*", "*"), 0.3):
-                        parts = k.split("/")
-                        seen.add((parts[-2], parts[-1]))
-                    if everyone <= seen:
-                        got_all.set()
-            if self.finished.is_set():
-                pass
-            elif not got_all.is_set():
-                missing = sorted(n for p, n in everyone - seen)
-                self.fail(None, f"process {self.process!r} never saw component(s) {', '.join(missing)}")
-            else:
-                # ready: told to the supervisor on the pipe (a declaration now would race the
-                # other workers' own); a client behind a router also says it with a token, for
-                # the clock host on another machine
-                if self.spec.get("mode") == "client":
-                    tokens.append(liv.declare_token(ready_key(self.run_id, self.process)))
-                self._say("ready")
-            self.finished.wait()
-            if self.drain and any(n.name == RECORDER for n in self.nodes):
+            # set-up runs while the other workers start
+            start_components(self.nodes, self.set_up, self.ex, on_phase=lambda n, ph: self.say(f"phase {n} {ph}"))
+            self.say("started")
+            self._await_everyone(seen)
+        except RunError as exc:
+            self.fail(exc.component, str(exc))
+        except BaseException as exc:
+            self._fail_exc(exc)
+
+    def _await_everyone(self, seen: "_Seen") -> None:
+        timeout = float(self.spec.get("start_timeout", 30.0))
+        deadline = monotonic_ns() + int(timeout * 1e9)
+        polled = monotonic_ns()
+        while not (seen.all.is_set() or self.finished.is_set()) and monotonic_ns() < deadline:
+            seen.all.wait(0.05)          # a failure or a stop while starting ends the wait too
+            if not seen.all.is_set() and monotonic_ns() - polled > 1_000_000_000:
+                polled = monotonic_ns()   # a fallback query, in case a declaration was missed
+                for k in poll_tokens(self.session, live_key(self.run_id, "*", "*"), 0.3):
+                    seen.add(k)
+        if self.finished.is_set():
+            return
+        if not seen.all.is_set():
+            self.fail(None, f"process {self.process!r} never saw component(s) {', '.join(seen.missing())}")
+            return
+        # ready: told to the supervisor on the pipe (a declaration now would race the other
+        # workers' own); a client behind a router also says it with a token, for the clock
+        # host on another machine
+        if self.spec.get("mode") == "client":
+            self._declared.append(self.session.liveliness().declare_token(ready_key(self.run_id, self.process)))
+        self.say("ready")
+
+    def run(self) -> int:
+        """The main thread: start the body, watch, end."""
+        body = threading.Thread(target=self.body, name="dataflow-body", daemon=True)
+        body.start()
+        dog = Watchdog(self.ex, self.spec.get("tick_timeout"), monotonic_ns)
+        while not self.finished.wait(0.25):
+            stuck = dog.check()
+            if stuck is not None:
+                busy = self.ex.busy()
+                self.fail(busy[0].name if busy else None, stuck, tick=busy[2] if busy else None)
+        body.join(1.0)   # it returns at once after a stop, unless a setup does not return
+        try:
+            if self.drain and self.recorder is not None and self.recorder in self.set_up:
                 self._drain()
-        except RunError:
-            pass
+            self._end()
         except BaseException as exc:
             self._fail_exc(exc)
         finally:
-            with self.lock:
-                self.stopped = True  # no more steps
-                errs = _teardown(self.set_up)
-            for e in errs:
-                sys.stderr.write(e + "\n")
-            if self.session is not None:   # zenoh's close can wait on a stuck link: bounded
-                def close() -> None:
-                    try:
-                        for d in [lt, sup] + tokens:
-                            if d is not None:
-                                d.undeclare()
-                        self.session.close()
-                    except Exception:
-                        pass
-                closer = threading.Thread(target=close, daemon=True)
-                closer.start()
-                closer.join(3.0)
+            self._close_session()
         return self.exit_code
 
-    @staticmethod
-    def _say(line: str) -> None:
-        """A line to the supervisor, on stdout."""
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
+    def _end(self) -> None:
+        """Tear down; report; the recorder closes the log with the supervisor's final summary."""
+        self.ex.stop = True
+        locked = self.lock.acquire(timeout=1.0)   # not when a step that never returns holds it
+        try:
+            self.stopped = True
+            stuck = None if locked else self.ex.current
+            if stuck is None and self.ex.current is not None and self.ex.phase in ("setup", "reset"):
+                stuck = self.ex.current           # the body thread is inside a setup or reset
+            if stuck is not None:
+                sys.stderr.write(f"component {stuck.name!r} is not torn down: its {self.ex.phase} "
+                                 "did not return\n")
+            errors = teardown_components([n for n in self.set_up if n is not stuck])
+            for e in errors:
+                sys.stderr.write(e + "\n")
+            if errors:
+                self.exit_code = EXIT_FAILED
+            self._report_torndown(errors)
+            if self.recorder is not None and self.recorder in self.set_up and self.recorder is not stuck:
+                self.final.wait(FINAL_WAIT_S)
+                summary = (self.final_summary or self.stop_summary
+                           or {"status": "failed" if self.failed else "aborted", "error": self.failed})
+                err = close_recorder(self.recorder, summary)
+                if err:
+                    sys.stderr.write(err + "\n")
+                    self.exit_code = EXIT_FAILED
+                self.say("closed " + json.dumps({"error": err}))
+        finally:
+            if locked:
+                self.lock.release()
+
+    def _report_torndown(self, errors: list[str]) -> None:
+        report = json.dumps({"process": self.process, "errors": errors, "progress": self.ex.progress})
+        self.say("torndown " + report)
+        try:
+            if hasattr(self, "_torndown_pub"):
+                self._torndown_pub.put(report.encode())
+        except Exception:
+            pass
+
+    def _close_session(self) -> None:
+        if self.session is None:
+            return
+
+        def close() -> None:   # zenoh's close can wait on a stuck link: bounded
+            try:
+                for d in reversed(self._declared):
+                    d.undeclare()
+                self.session.close()
+            except Exception:
+                pass
+        closer = threading.Thread(target=close, daemon=True)
+        closer.start()
+        closer.join(3.0)
+
+    def say(self, line: str) -> None:
+        """A line to the parent, on stdout (from any thread)."""
+        with self._say_lock:
+            try:
+                sys.stdout.write(line + "\n")
+                sys.stdout.flush()
+            except (OSError, ValueError):   # the parent is gone
+                pass
+
+
+class _Seen:
+    """The components whose liveliness tokens this worker saw."""
+
+    def __init__(self, everyone: set):
+        self.everyone = everyone
+        self.seen: set = set()
+        self.all = threading.Event()
+
+    def add(self, key: str) -> None:
+        parts = key.split("/")
+        self.seen.add((parts[-2], parts[-1]))
+        if self.everyone <= self.seen:
+            self.all.set()
+
+    def on_live(self, zs) -> None:
+        self.add(str(zs.key_expr))
+
+    def missing(self) -> list[str]:
+        return sorted(n for p, n in self.everyone - self.seen)
+
+
+def _sender(pub):
+    put = pub.put
+
+    def send(tick: int, sample: Sample | None) -> None:
+        put(encode(tick, sample))
+    return send
 
 
 def _watch_parent(w: Worker, ppid: int) -> None:
@@ -416,6 +521,7 @@ def _watch_parent(w: Worker, ppid: int) -> None:
         time.sleep(0.5)
     w.exit_code = EXIT_ORPHANED
     w.finished.set()
+    w.final.set()
     time.sleep(10.0)
     os._exit(EXIT_ORPHANED)
 
@@ -430,15 +536,27 @@ def main(argv: list[str] | None = None) -> int:
     # SIGUSR1 dumps every thread's Python stack to stderr: the supervisor asks for it when this
     # worker does not start in time, and says where it was stuck
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    spec = json.loads(sys.stdin.read())
+    spec = json.loads(sys.stdin.readline() or "null")
+    if spec is None:   # the run ended before this worker was needed
+        return EXIT_OK
     cpus = spec.get("cpus")
     if cpus:   # before zenoh starts its threads, so that they inherit it
         os.sched_setaffinity(0, cpus)
     spec.setdefault("run_id", args.run_id)
     spec.setdefault("process", args.process)
     spec.setdefault("components", args.components.split(","))
-    w = Worker(spec)
+    try:
+        w = Worker(spec)
+    except BaseException as exc:   # a component that cannot be built: say which, and why
+        comp = getattr(exc, "component", None)
+        msg = str(exc) if isinstance(exc, RunError) else f"process {args.process!r}: {describe_exception(exc)}"
+        sys.stdout.write("error " + json.dumps({"process": args.process, "component": comp, "message": msg,
+                                                "tick": None}) + "\n")
+        sys.stdout.flush()
+        traceback.print_exc()
+        return EXIT_FAILED
     signal.signal(signal.SIGTERM, lambda *_: w.fail(None, f"process {w.process!r} received SIGTERM"))
+    threading.Thread(target=w.hear_parent, args=(sys.stdin,), name="dataflow-parent", daemon=True).start()
     threading.Thread(target=_watch_parent, args=(w, os.getppid()), daemon=True).start()
     code = w.run()
     sys.stdout.flush()

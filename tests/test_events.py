@@ -8,7 +8,7 @@ from components.demo import Scalar, first_order_step
 from dataflow.events import Event
 from dataflow.graph import GraphError, parse_graph
 from dataflow.log import read_topic
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 from dataflow.supervisor import run_multi
 
 GRAPH = """\

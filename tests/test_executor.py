@@ -6,7 +6,7 @@ import pytest
 
 from dataflow import Component, Input, Output, Sample
 from dataflow.graph import parse_graph
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 from dataflow.testing import Harness, drive
 
 from .kit import Gain, Num

@@ -12,7 +12,7 @@ import pytest
 
 from dataflow.graph import load_graph, parse_graph
 from dataflow.log import log_info, raw_messages, read_metadata
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 from dataflow.transport import free_port
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -238,8 +238,11 @@ def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path
         r = res["r"]
         assert r.status == "failed"
         assert "cannot decode a sample on topic 'setpoint/r'" in r.error
-        # the garbage may come before tick 0: the log is finished and readable either way
-        assert log_info(tmp_path / "d.mcap").metadata["dataflow.summary"]["status"] == "failed"
+        # the garbage may come before the recorder is set up (then there is no log, and the
+        # result says so), or later: then the log is finished and readable
+        assert (tmp_path / "d.mcap").exists() == (r.log is not None) and not r.log_note
+        if r.log is not None:
+            assert log_info(r.log).metadata["dataflow.summary"]["status"] == "failed"
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)

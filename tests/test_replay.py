@@ -12,7 +12,7 @@ from dataflow.graph import GraphError, load_graph
 from dataflow.log import LogError, log_info, raw_messages
 from dataflow.recover import recover
 from dataflow.replay import replay_graph
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 

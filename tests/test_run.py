@@ -11,7 +11,7 @@ import pytest
 
 from dataflow.graph import load_graph, parse_graph
 from dataflow.log import LogError, log_info, raw_messages, read_metadata
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 from dataflow.supervisor import run_multi
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

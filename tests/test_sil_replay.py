@@ -8,7 +8,7 @@ from dataflow.compare import compare_logs
 from dataflow.graph import load_graph
 from dataflow.log import log_info, raw_messages
 from dataflow.replay import replay_graph
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 from dataflow.supervisor import run_multi
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

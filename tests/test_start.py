@@ -23,10 +23,10 @@ def test_a_worker_stuck_while_starting_is_named_with_where_it_is_stuck(tmp_path)
     r = run_multi(g, progress=False, start_timeout=2.0)
     assert r.status == "failed"
     assert "\n" not in r.error
-    assert r.error.startswith("start timeout (2 s): component(s) hang did not announce themselves; "
-                              "process 'hang' (pid "), r.error
-    # the innermost frame of its main thread, from the stacks it dumped on SIGUSR1
-    m = re.search(r"is stuck at (\S+):(\d+) in (\w+): (.*) \(all threads: (\S+)\)$", r.error)
+    assert r.error.startswith("start timeout (2 s): component 'hang' (process 'hang', pid "), r.error
+    # the innermost frame of the thread that sets the components up, from the stacks it dumped on SIGUSR1
+    m = re.search(r"\) did not return from setup; it is stuck at (\S+):(\d+) in (\w+): (.*) \(all threads: (\S+)\)$",
+                  r.error)
     assert m, r.error
     file, _, fn, src, stacks = m.groups()
     assert (file, fn) == ("tests/start_kit.py", "setup") and "Event().wait()" in src

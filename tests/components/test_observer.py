@@ -186,7 +186,7 @@ def test_latency_lowered_mid_run_drops_the_oldest_measurements(truth):
 def test_a_fault_switched_by_a_graph_event(tmp_path):
     from dataflow.graph import parse_graph
     from dataflow.log import read_topic
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
     g = parse_graph("""
 name: fault
 clock: {period: 5ms, duration: 1s}

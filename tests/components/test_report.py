@@ -10,7 +10,7 @@ import pytest
 
 from dataflow.graph import load_graph
 from dataflow.log import iter_samples, read_metadata
-from dataflow.runtime import run_single
+from dataflow.single import run_single
 
 from components.report import LOST_LATERAL_M, report
 

@@ -519,7 +519,7 @@ def test_a_graph_event_changes_mu_and_mass(tmp_path):
     rejected before the run."""
     from dataflow.graph import GraphError, parse_graph
     from dataflow.log import read_topic
-    from dataflow.runtime import run_single
+    from dataflow.single import run_single
     graph = textwrap.dedent("""\
         name: mb-events
         clock: {period: 5ms, duration: 1s}
