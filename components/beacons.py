@@ -16,10 +16,9 @@ nearest speaks.  Out of range, nothing is published (a real receiver hears nothi
 from __future__ import annotations
 
 import math
-import pathlib
 from dataclasses import dataclass
 
-from dataflow import Component, Input, Message, Output
+from dataflow import Component, Input, InputFile, Message, Output
 
 from .msgs import VehicleState
 
@@ -41,7 +40,7 @@ class Beacons(Component):
 
     @dataclass(frozen=True)
     class Params:
-        track: pathlib.Path           # the track file that lists the beacons
+        track: InputFile              # the track file that lists the beacons
         range_scale: float = 1.0      # [-] multiplies every beacon's range (a weaker receiver: < 1)
 
         def __post_init__(self):

@@ -19,11 +19,10 @@ Speed (preview of the profile, acceleration feed-forward, drag and rolling resis
 from __future__ import annotations
 
 import math
-import pathlib
 from dataclasses import dataclass
 from typing import Literal
 
-from dataflow import Component, Input, Output
+from dataflow import Component, Input, InputFile, Output
 
 from .control import saturate, wrap_angle
 from .msgs import Command, VehicleState
@@ -50,7 +49,7 @@ class ReferenceDriver(Component):
     @dataclass(frozen=True)
     class Params:
         variant: Literal["normal", "hard"] = "normal"  # track speed profile (0.45 g / 0.8 g)
-        track: pathlib.Path | None = None  # a track file (components.track.load_track) instead
+        track: InputFile | None = None  # a track file (components.track.load_track) instead
         lookahead_min: float = 6.0  # [m]
         lookahead_time: float = 0.5  # [s]
         preview_time: float = 0.3  # [s] speed-profile preview

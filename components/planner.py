@@ -44,14 +44,13 @@ appears that many metres ahead of the desired point: stop ``stop_margin`` before
 from __future__ import annotations
 
 import math
-import pathlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from typing import Literal
 
-from dataflow import Component, Input, Output
+from dataflow import Component, Input, InputFile, Output
 
 from .beacons import SpeedLimit
 from .msgs import VehicleState
@@ -66,7 +65,7 @@ class SpeedPlanner(Component):
 
     @dataclass(frozen=True)
     class Params:
-        track: pathlib.Path          # the track file (components.track.load_track)
+        track: InputFile             # the track file (components.track.load_track)
         mu: float = 1.0              # [-] the friction the planner is told about
         grip: float = 0.5            # [-] lateral demand / (mu g)
         brake_grip: float = 0.4      # [-] planned braking / (mu g), capped by the track's ax_brake

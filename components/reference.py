@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from dataflow import Component, Message, Output
+from dataflow import Component, InputFile, Message, Output
 
 __all__ = ["Reference", "ReferenceTrajectory", "rebuild_reference", "reference_from_states",
            "RecordedReference"]
@@ -204,7 +204,7 @@ class RecordedReference(Component):
 
     @dataclass(frozen=True)
     class Params:
-        source: pathlib.Path  # MCAP log of the recorded drive (relative to the graph file)
+        source: InputFile  # MCAP log of the recorded drive (relative to the graph file)
         topic: str = "vehicle/state"
         time_offset: float = 0.0  # [s]
         origin: str = "recorded"  # "recorded" | "zero" (see reference_from_states)

@@ -5,10 +5,11 @@ What a component author needs is re-exported here; the rest of the package is th
 
 from .component import Component, Input, Inputs, Output
 from .message import Message
-from .params import ParamError
+from .params import AllowNonFinite, InputFile, MustExist, ParamError
 from .sample import Sample
 
-__all__ = ["Component", "Input", "Inputs", "Output", "Message", "Sample", "ParamError", "read_topic",
+__all__ = ["Component", "Input", "Inputs", "Output", "Message", "Sample", "ParamError",
+           "InputFile", "MustExist", "AllowNonFinite", "read_topic",
            "__version__"]
 
 __version__ = "0.1.0"

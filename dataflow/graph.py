@@ -24,7 +24,8 @@ from .params import ParamError, build_params
 from .units import parse_duration
 
 __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
-           "parse_graph", "parse_set", "RECORDER"]
+           "parse_graph", "parse_set", "RECORDER", "read_text", "parse_yaml", "load_yaml", "MAX_YAML_NODES",
+           "MAX_YAML_DEPTH"]
 
 RECORDER = "recorder"
 _FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
@@ -160,50 +161,161 @@ class Graph:
 
 
 # ---------------------------------------------------------------------------------------------
-# YAML with line numbers
+# YAML with line numbers, guarded: a bounded number of nodes after alias expansion, a bounded
+# nesting depth, UTF-8 text; every failure is one GraphError line
+
+MAX_YAML_NODES = 100_000   # nodes of the plain data, aliases expanded (an alias bomb stops here)
+MAX_YAML_DEPTH = 100       # nesting levels (PyYAML's composer recurses: 5,000 "[" overflow it)
 
 
 class _Loader(yaml.SafeLoader):
-    pass
+    """The safe loader, refusing to compose deeper than ``max_depth`` levels."""
+
+    def __init__(self, stream: str, file: str, max_depth: int):
+        super().__init__(stream)
+        self._file, self._depth, self._max_depth = file, 0, max_depth
+
+    def fetch_flow_collection_start(self, token_class):
+        # the scanner looks up to 1024 characters ahead at every level of a flow collection
+        # ([[[[...), quadratic in the depth: stop it before the composer would
+        if self.flow_level >= self._max_depth:
+            raise GraphError(self._file, self.get_mark().line + 1, "",
+                             f"YAML nested deeper than {self._max_depth} levels")
+        super().fetch_flow_collection_start(token_class)
+
+    def compose_node(self, parent, index):
+        if self._depth >= self._max_depth:
+            line = self.peek_event().start_mark.line + 1
+            raise GraphError(self._file, line, "", f"YAML nested deeper than {self._max_depth} levels")
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
-def _to_data(node: yaml.Node, path: tuple, lines: dict, file: str) -> Any:
-    lines.setdefault(path, node.start_mark.line + 1)
+class _Walk:
+    """Node tree -> plain data and {key path: line} (after :func:`_check_expansion`)."""
+
+    def __init__(self, file: str):
+        self.file = file
+        self.lines: dict = {}
+
+    def data(self, node: yaml.Node, path: tuple) -> Any:
+        self.lines.setdefault(path, node.start_mark.line + 1)
+        if isinstance(node, yaml.MappingNode):
+            out: dict = {}
+            for knode, vnode in node.value:
+                key = _scalar(knode, self.file)
+                if key in out:
+                    raise GraphError(self.file, knode.start_mark.line + 1, _dotted(path + (key,)), "duplicate key")
+                self.lines[path + (key,)] = knode.start_mark.line + 1
+                out[key] = self.data(vnode, path + (key,))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self.data(v, path + (i,)) for i, v in enumerate(node.value)]
+        return _scalar(node, self.file)
+
+
+def _check_expansion(root: yaml.Node, file: str, max_nodes: int, max_depth: int) -> None:
+    """Refuse a tree whose aliases expand beyond ``max_nodes`` nodes or ``max_depth`` levels, or
+    refer to themselves, in time linear in the distinct nodes (an explicit stack, sizes memoized
+    per node: a 400-byte alias bomb of 10^9 nodes is refused at once)."""
+    size: dict[int, int] = {}       # id(node) -> nodes once expanded
+    height: dict[int, int] = {}     # id(node) -> levels once expanded
+    open_: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        kids = _children(node)
+        if done:
+            open_.discard(id(node))
+            size[id(node)] = 1 + sum(size[id(k)] for k in kids)
+            height[id(node)] = 1 + max((height[id(k)] for k in kids), default=0)
+            if size[id(node)] > max_nodes:
+                raise GraphError(file, node.start_mark.line + 1, "",
+                                 f"the YAML expands to more than {max_nodes} nodes (aliases included)")
+            if height[id(node)] > max_depth + 1:
+                raise GraphError(file, node.start_mark.line + 1, "",
+                                 f"YAML nested deeper than {max_depth} levels (aliases included)")
+            continue
+        if id(node) in size:
+            continue
+        if id(node) in open_:
+            raise GraphError(file, node.start_mark.line + 1, "", "a YAML alias refers to itself")
+        open_.add(id(node))
+        stack.append((node, True))
+        stack.extend((k, False) for k in kids if id(k) not in size)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
     if isinstance(node, yaml.MappingNode):
-        out: dict = {}
-        for knode, vnode in node.value:
-            key = _scalar(knode, file)
-            if key in out:
-                raise GraphError(file, knode.start_mark.line + 1, _dotted(path + (key,)), "duplicate key")
-            lines[path + (key,)] = knode.start_mark.line + 1
-            out[key] = _to_data(vnode, path + (key,), lines, file)
-        return out
+        return [n for kv in node.value for n in kv]
     if isinstance(node, yaml.SequenceNode):
-        return [_to_data(v, path + (i,), lines, file) for i, v in enumerate(node.value)]
-    return _scalar(node, file)
+        return list(node.value)
+    return []
 
 
-_SCALARS = _Loader("")
+_SCALARS = yaml.SafeLoader("")
 
 
 def _scalar(node: yaml.Node, file: str) -> Any:
     if not isinstance(node, yaml.ScalarNode):
         raise GraphError(file, node.start_mark.line + 1, "", "a mapping key must be a plain value")
-    return _SCALARS.construct_object(node, deep=True)
-
-
-def _read_yaml(text: str, file: str) -> tuple[Any, dict]:
     try:
-        node = yaml.compose(text, Loader=_Loader)
+        return _SCALARS.construct_object(node, deep=True)
+    except yaml.YAMLError as exc:    # an unknown tag (!foo), a bad !!int ...
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise GraphError(file, node.start_mark.line + 1, "", f"invalid YAML: {problem}") from None
+
+
+def read_text(path: str | pathlib.Path, what: str = "file") -> str:
+    """The UTF-8 text of a file (a BOM is dropped); a one-line GraphError naming the file and,
+    for bytes that are not UTF-8, the line and byte offset."""
+    try:
+        raw = pathlib.Path(path).read_bytes()
+    except OSError as exc:
+        raise GraphError(str(path), None, "", f"cannot read {what}: {exc.strerror or exc}") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise GraphError(str(path), line, "", f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset "
+                         f"{exc.start} (a binary file?)") from None
+
+
+def parse_yaml(text: str, file: str = "<yaml>", *, max_nodes: int = MAX_YAML_NODES,
+               max_depth: int = MAX_YAML_DEPTH) -> tuple[Any, dict]:
+    """Plain data (dicts, lists, scalars) and ``{key path: line}`` from one YAML document.
+
+    Refused with a one-line :class:`GraphError` (``file:line: message``): invalid YAML, more than
+    ``max_nodes`` nodes once aliases are expanded (an alias bomb), nesting deeper than
+    ``max_depth``, a mapping key that is not a scalar, a duplicate key, an unknown tag."""
+    try:
+        loader = _Loader(text, file, max_depth)
+    except yaml.reader.ReaderError as exc:    # a control character (NUL ...): a binary file?
+        line = text.count("\n", 0, exc.position) + 1
+        raise GraphError(file, line, "", f"invalid YAML: character #x{exc.character:04x} at offset "
+                         f"{exc.position} is not allowed (a binary file?)") from None
+    try:
+        node = loader.get_single_node()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise GraphError(file, line, "", f"invalid YAML: {problem}") from None
-    lines: dict = {}
+    finally:
+        loader.dispose()
     if node is None:
-        return None, lines
-    return _to_data(node, (), lines, file), lines
+        return None, {}
+    _check_expansion(node, file, max_nodes, max_depth)
+    walk = _Walk(file)
+    return walk.data(node, ()), walk.lines
+
+
+def load_yaml(path: str | pathlib.Path, what: str = "file", **limits: int) -> Any:
+    """:func:`read_text` then :func:`parse_yaml`: the plain data of a YAML file (campaigns, tracks)."""
+    return parse_yaml(read_text(path, what), str(path), **limits)[0]
 
 
 def _dotted(path: tuple) -> str:
@@ -228,9 +340,10 @@ def parse_set(items: list[str] | None) -> list[tuple[list[str], Any, str]]:
         if len(parts) < 2 or not all(parts):
             raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            raise GraphError("--set", None, item, f"value {raw!r} is not valid YAML") from None
+            value = parse_yaml(raw, "--set")[0] if raw.strip() else ""
+        except GraphError as exc:
+            why = " is not valid YAML" if exc.message.startswith("invalid YAML") else f": {exc.message}"
+            raise GraphError("--set", None, item, f"value {raw!r}{why}") from None
         if isinstance(value, str):   # YAML 1.1 reads 1e5 as a string; on a command line it is a number
             try:
                 value = float(value) if _FLOAT.match(value) else value
@@ -292,16 +405,13 @@ class _Ctx:
 def load_graph(path: str | pathlib.Path, sets: list[str] | None = None) -> Graph:
     """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides."""
     p = pathlib.Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise GraphError(str(path), None, "", f"cannot read graph: {exc.strerror or exc}") from None
+    text = read_text(p, "graph")
     return parse_graph(text, file=str(path), base_dir=p.resolve().parent, sets=sets)
 
 
 def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | str | None = None,
                 sets: list[str] | None = None) -> Graph:
-    data, lines = _read_yaml(text, file)
+    data, lines = parse_yaml(text, file)
     ctx = _Ctx(file, lines)
     if not isinstance(data, dict):
         raise ctx.err((), "a graph file is a mapping with name, clock and components")
@@ -448,7 +558,7 @@ def _clock(raw: Any, ctx: _Ctx) -> ClockSpec:
     if mode not in ("sim", "realtime"):
         raise ctx.err(("clock", "mode"), f"expected sim or realtime, got {mode!r}")
     speed = raw.get("speed", 1.0)
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or speed <= 0:
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not 0 < speed < math.inf:
         raise ctx.err(("clock", "speed"), f"expected a positive number, got {speed!r}")
     window = raw.get("window", 256)
     if isinstance(window, bool) or not isinstance(window, int) or window < 1:

@@ -3,17 +3,37 @@
 A component declares ``Params`` as a frozen dataclass.  :func:`build_params` turns the mapping
 read from YAML into an instance, checking every key and every type; an error names the dotted
 key (``longitudinal.kp``) so the graph loader can point at the line.
+
+Two declarations refine a type (``typing.Annotated`` markers):
+
+- :data:`InputFile` (``Annotated[pathlib.Path, MustExist]``): a file the component reads; it is
+  resolved against the graph's folder and must exist when the graph is validated;
+- floats are finite: ``nan`` and ``inf`` are refused unless the param is declared
+  ``Annotated[float, AllowNonFinite]`` (e.g. a limit whose "none" is infinity).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import types
 import typing
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-__all__ = ["ParamError", "build_params", "NoParams", "params_to_dict"]
+__all__ = ["ParamError", "build_params", "NoParams", "params_to_dict", "InputFile", "MustExist",
+           "AllowNonFinite", "param_keys"]
+
+
+class MustExist:
+    """Marker: ``Annotated[pathlib.Path, MustExist]`` is an input file that must exist."""
+
+
+class AllowNonFinite:
+    """Marker: ``Annotated[float, AllowNonFinite]`` accepts ``.nan``, ``.inf`` and ``-.inf``."""
+
+
+InputFile = Annotated[pathlib.Path, MustExist]   # a file the component reads (checked by validate)
 
 
 class ParamError(ValueError):
@@ -38,7 +58,7 @@ def build_params(cls: type, values: dict[str, Any] | None, *, base_dir: pathlib.
         raise ParamError(prefix.rstrip("."), f"expected a mapping, got {_kind(values)}")
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls!r} is not a dataclass")
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = [k for k in values if k not in fields]
     if unknown:
@@ -52,7 +72,7 @@ def build_params(cls: type, values: dict[str, Any] | None, *, base_dir: pathlib.
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ParamError(key, "missing required param")
         elif base_dir is not None and _is_path(hints[name]) and f.default not in (None, dataclasses.MISSING):
-            kwargs[name] = _resolve(pathlib.Path(f.default), base_dir)
+            kwargs[name] = _convert(hints[name], str(f.default), key, base_dir)
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:  # __post_init__ checks of the component
@@ -70,10 +90,34 @@ def params_to_dict(p: Any) -> Any:
     return p
 
 
+def param_keys(cls: type, prefix: str = "") -> list[str]:
+    """The dotted keys a ``Params`` dataclass accepts (``["mu", "vehicle.m", ...]``), for completion."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
+        sub = [a for a in (tp, *get_args(tp)) if dataclasses.is_dataclass(a) and isinstance(a, type)]
+        out.append(prefix + f.name)
+        if sub:
+            out.extend(param_keys(sub[0], prefix + f.name + "."))
+    return out
+
+
+def _strip(tp: Any) -> tuple[Any, tuple]:
+    """``Annotated[T, m...]`` -> (T, (m, ...)); any other type -> (tp, ())."""
+    if get_origin(tp) is Annotated:
+        return tp.__origin__, tp.__metadata__
+    return tp, ()
+
+
 def _is_path(tp: Any) -> bool:
+    tp, _ = _strip(tp)
     if tp is pathlib.Path:
         return True
-    return get_origin(tp) in (Union, types.UnionType) and pathlib.Path in get_args(tp)
+    return (get_origin(tp) in (Union, types.UnionType)
+            and any(_strip(a)[0] is pathlib.Path for a in get_args(tp)))
 
 
 def _resolve(p: pathlib.Path, base_dir: pathlib.Path | None) -> pathlib.Path:
@@ -81,6 +125,14 @@ def _resolve(p: pathlib.Path, base_dir: pathlib.Path | None) -> pathlib.Path:
     if not p.is_absolute() and base_dir is not None:
         p = (base_dir / p).resolve()
     return p
+
+
+def _check_input_file(p: pathlib.Path, key: str) -> None:
+    if p.is_file():
+        return
+    if p.is_dir():
+        raise ParamError(key, f"a folder, not a file: {p}")
+    raise ParamError(key, f"no such file: {p}")
 
 
 def _kind(v: Any) -> str:
@@ -91,6 +143,7 @@ def _kind(v: Any) -> str:
 
 
 def _convert(tp: Any, v: Any, key: str, base_dir: pathlib.Path | None) -> Any:
+    tp, marks = _strip(tp)
     origin = get_origin(tp)
     if tp is Any:
         return v
@@ -123,6 +176,8 @@ def _convert(tp: Any, v: Any, key: str, base_dir: pathlib.Path | None) -> Any:
     if tp is float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ParamError(key, f"expected a number, got {_kind(v)} {v!r}")
+        if not math.isfinite(v) and AllowNonFinite not in marks:
+            raise ParamError(key, f"expected a finite number, got {v!r}")
         return float(v)
     if tp is str:
         if not isinstance(v, str):
@@ -131,7 +186,10 @@ def _convert(tp: Any, v: Any, key: str, base_dir: pathlib.Path | None) -> Any:
     if tp is pathlib.Path:
         if not isinstance(v, str):
             raise ParamError(key, f"expected a path string, got {_kind(v)} {v!r}")
-        return _resolve(pathlib.Path(v), base_dir)
+        p = _resolve(pathlib.Path(v), base_dir)
+        if MustExist in marks:
+            _check_input_file(p, key)
+        return p
     if origin in (tuple, list) or tp in (tuple, list):
         args = get_args(tp)
         if not isinstance(v, list):

@@ -21,9 +21,10 @@ from typing import Any
 import yaml
 
 from .component import Component, Output
-from .graph import Graph, GraphError, parse_graph
+from .graph import Graph, GraphError, parse_graph, read_text
 from .log import LogError, fast_messages, log_info, read_metadata
 from .message import message_type_from_schema
+from .params import InputFile
 from .sample import Sample
 from .units import parse_duration
 
@@ -44,7 +45,7 @@ class Player(Component):
 
     @dataclasses.dataclass(frozen=True)
     class Params:
-        log: pathlib.Path
+        log: InputFile   # the log to replay
         topics: dict[str, str] = dataclasses.field(default_factory=dict)   # output port -> log topic
         period_ns: int = 0        # the replay clock's period (to map publish times to ticks)
         loop_start_ns: int = 0    # --loop: the window [loop_start, loop_start + loop_ns) replays
@@ -150,10 +151,7 @@ def replay_graph(log: str | pathlib.Path, *, through: str | pathlib.Path | None 
     info = log_info(log)
     if through is not None:
         p = pathlib.Path(through)
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise GraphError(str(through), None, "", f"cannot read graph: {exc.strerror or exc}") from None
+        text = read_text(p, "graph")
         file, base = str(through), p.resolve().parent
     else:
         text, base, _ = graph_from_log(log)

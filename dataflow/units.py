@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 
 __all__ = ["parse_duration", "format_duration"]
@@ -15,7 +16,11 @@ def parse_duration(v: object) -> int:
     """Integer nanoseconds from ``'5ms'``, ``'60s'`` or a number of seconds; ValueError otherwise."""
     if isinstance(v, bool):
         raise ValueError(f"expected a duration such as 5ms or 60s, got {v!r}")
-    if isinstance(v, (int, float)):
+    if isinstance(v, int):
+        ns = v * 1_000_000_000
+    elif isinstance(v, float):
+        if not math.isfinite(v * 1e9):
+            raise ValueError(f"expected a finite duration such as 5ms or 60s, got {v!r}")
         ns = round(v * 1e9)
     elif isinstance(v, str):
         m = _RE.match(v)
@@ -24,7 +29,10 @@ def parse_duration(v: object) -> int:
         num, unit = m.group(1), m.group(2) or "s"
         scale = _UNITS[unit]
         if "." in num or "e" in num.lower():
-            ns = round(float(num) * scale)
+            x = float(num) * scale
+            if not math.isfinite(x):
+                raise ValueError(f"expected a finite duration such as 5ms or 60s, got {v!r}")
+            ns = round(x)
         else:
             ns = int(num) * scale
     else:
