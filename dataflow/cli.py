@@ -1,17 +1,33 @@
-"""The ``dataflow`` command: a thin layer over functions a test can call directly."""
+"""The ``dataflow`` command: a thin layer over functions a test can call directly.
+
+Exit status: 0 done, 1 a run (or comparison) failed, 2 bad input (a graph, a log, a flag), 130
+interrupted (Ctrl-C), 141 stdout closed early (``dataflow info LOG | head -1``: the status a
+shell shows for any command cut off by a closed pipe, 128 + SIGPIPE).  Every error is one line
+on stderr; ``--debug`` adds the traceback.  Shell completion: ``eval "$(dataflow completion bash)"``.
+"""
+
+# PYTHON_ARGCOMPLETE_OK   (argcomplete's marker: this entry point completes itself)
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import math
+import os
 import pathlib
 import sys
+import traceback
 from typing import Any
 
 from .graph import GraphError, load_graph
 from .log import LogError
+from .params import ParamError
+from .units import parse_duration
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED, EXIT_PIPE = 130, 141
+PROCESSES = ("single", "multi")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -22,6 +38,11 @@ class _Parser(argparse.ArgumentParser):
 def _fail(msg: str, code: int = EXIT_USAGE) -> int:
     print(f"error: {msg}", file=sys.stderr)
     return code
+
+
+def _single(args: argparse.Namespace) -> bool:
+    """``--processes`` (or the old ``--single-process`` / ``--multi-process``), else the command's default."""
+    return (args.processes or args.processes_default) == "single"
 
 
 def _load(args: argparse.Namespace, extra_sets: list[str] | None = None):
@@ -47,7 +68,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     g = _load(args)
-    return _run_graph(g, args, single=args.single_process)
+    return _run_graph(g, args, single=_single(args))
 
 
 def _run_graph(g, args: argparse.Namespace, *, single: bool) -> int:
@@ -120,7 +141,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     g = replay_graph(args.log, through=args.through, replace=replace, start=args.start, end=args.end,
                      topics=args.topics, remap=args.remap, sets=args.set, mode=args.mode, speed=args.speed,
                      loop=args.loop, duration=args.duration)
-    return _run_graph(g, args, single=not args.multi_process)
+    return _run_graph(g, args, single=_single(args))
 
 
 def cmd_rerun(args: argparse.Namespace) -> int:
@@ -128,7 +149,7 @@ def cmd_rerun(args: argparse.Namespace) -> int:
     from .replay import graph_from_log
     text, base, meta = graph_from_log(args.log)
     g = parse_graph(text, file=f"{args.log} (recorded graph)", base_dir=base)
-    return _run_graph(g, args, single=not args.multi_process)
+    return _run_graph(g, args, single=_single(args))
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -186,27 +207,50 @@ def cmd_ctl(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     """Dispatch to the report function the logs' graph names (``report: module:function``);
     dataflow itself knows nothing of what the signals mean."""
-    import importlib
-    import yaml
+    from .graph import parse_yaml
     from .replay import graph_from_log
     names = set()
     for log in args.logs:
         text, _, _ = graph_from_log(log)
         try:
-            names.add((yaml.safe_load(text) or {}).get("report"))
-        except yaml.YAMLError:
-            names.add(None)
+            data = parse_yaml(text, str(log))[0]
+        except GraphError:
+            data = None
+        names.add(data.get("report") if isinstance(data, dict) else None)
     target = args.using or (names.pop() if len(names) == 1 else None)
     if target is None:
         why = "name none" if names in ({None}, set()) else f"name different ones ({', '.join(map(str, names))})"
         return _fail(f"the logs' graphs {why} under `report:`; pass --using module:function")
-    mod_name, _, fn_name = target.partition(":")
-    try:
-        fn = getattr(importlib.import_module(mod_name), fn_name)
-    except (ImportError, AttributeError) as exc:
-        return _fail(f"report {target!r}: {exc}")
+    fn = report_function(target, "--using" if args.using else "report")
     return int(fn([pathlib.Path(p) for p in args.logs], out=pathlib.Path(args.out) if args.out else None,
                   as_json=args.json) or 0)
+
+
+def report_function(target: str, where: str = "--using"):
+    """The function ``module:function`` names, checked to be a report: callable as
+    ``fn(logs, out=..., as_json=...)``; a one-line GraphError naming the target otherwise."""
+    import importlib
+    mod_name, sep, fn_name = str(target).partition(":")
+    if not sep or not mod_name or not fn_name:
+        raise GraphError(where, None, str(target), "expected module:function, e.g. components.report:report")
+    try:
+        obj = importlib.import_module(mod_name)
+    except Exception as exc:   # ImportError, and whatever the module raises while it loads
+        raise GraphError(where, None, target, f"cannot import {mod_name!r}: {type(exc).__name__}: {exc}") from None
+    for part in fn_name.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise GraphError(where, None, target, f"module {mod_name!r} has no {fn_name!r}")
+    if not callable(obj) or isinstance(obj, type):
+        raise GraphError(where, None, target, f"not a report function (a {type(obj).__name__})")
+    try:
+        inspect.signature(obj).bind([], out=None, as_json=False)
+    except TypeError:
+        raise GraphError(where, None, target, f"not a report function: {fn_name}{inspect.signature(obj)} "
+                         "does not take (logs, out=..., as_json=...)") from None
+    except ValueError:   # a builtin without a signature
+        raise GraphError(where, None, target, "not a report function (no Python signature)") from None
+    return obj
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -246,121 +290,311 @@ def _json_or(v: str | None, default: Any) -> Any:
         return v
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="dataflow", description="Run, record and inspect graphs of time-stamped components.")
-    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+# ------------------------------------------------------------------------------ flag values
 
-    def graph_args(p: argparse.ArgumentParser) -> None:
-        p.add_argument("graph", help="the graph file (YAML)")
-        p.add_argument("--set", action="append", metavar="C.P=V",
-                       help="override a param (value parsed as YAML); repeatable")
+def _duration_flag(v: str) -> str:
+    """A ``--duration``/``--start-timeout`` style value, checked here so the error names the flag."""
+    try:
+        parse_duration(v)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return v
 
-    p = sub.add_parser("run", help="run a graph")
-    graph_args(p)
-    p.add_argument("--duration", type=str, help="simulated duration (e.g. 60s), overrides clock.duration")
-    p.add_argument("--mode", choices=["sim", "realtime"])
-    p.add_argument("--speed", type=float, help="realtime speed factor")
-    p.add_argument("--record", metavar="PATH", help="log file (default logs/<graph>-<time>.mcap)")
-    p.add_argument("--no-record", action="store_true", help="do not record")
-    p.add_argument("--single-process", action="store_true", help="run every component in this process")
-    p.add_argument("--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
-    p.add_argument("--paused", action="store_true", help="start paused (step with `dataflow ctl RUN step`)")
-    p.add_argument("--host", help="run only the components placed on this host of the graph's hosts:")
-    p.add_argument("--listen", nargs="+", metavar="ENDPOINT", help="extra zenoh endpoints to listen on")
-    p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="zenoh endpoints to dial (a router, hosts)")
-    p.add_argument("--run-id", help="the run id (hosts of one run must agree; default: learnt from the clock host)")
-    p.add_argument("--start-timeout", type=float, metavar="S", help="how long to wait for every component (60)")
-    p.add_argument("--tick-timeout", type=float, metavar="S", help="stop when no tick completes for S seconds")
+
+def _positive(v: str) -> float:
+    try:
+        x = float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {v!r}") from None
+    if not 0 < x < math.inf:
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {v!r}")
+    return x
+
+
+# ------------------------------------------------------------------------------ completion
+
+def _files(*suffixes: str):
+    """An argcomplete completer: folders, and files ending with one of ``suffixes``."""
+    def complete(prefix: str, **_: Any) -> list[str]:
+        d, _, stem = prefix.rpartition("/")
+        folder = pathlib.Path(d or ".")
+        try:
+            entries = sorted(folder.iterdir())
+        except OSError:
+            return []
+        out = []
+        for e in entries:
+            name = (d + "/" if d else "") + e.name
+            if not e.name.startswith(stem) or (e.name.startswith(".") and not stem.startswith(".")):
+                continue
+            if e.is_dir():
+                out.append(name + "/")
+            elif e.name.endswith(suffixes):
+                out.append(name)
+        return out
+    return complete
+
+
+def _set_completer(prefix: str, parsed_args: argparse.Namespace, **_: Any) -> list[str]:
+    """``--set`` keys of the graph given on the line (``graph``, or replay's ``--through``)."""
+    from .graph import settable_keys
+    graph = getattr(parsed_args, "graph", None) or getattr(parsed_args, "through", None)
+    if not graph:
+        return []
+    try:
+        return [k + "=" for k in settable_keys(graph)]
+    except Exception:    # a half-written graph: nothing to offer
+        return []
+
+
+def cmd_completion(args: argparse.Namespace) -> int:
+    try:
+        import argcomplete
+    except ImportError:
+        return _fail("completion needs argcomplete: pip install argcomplete", EXIT_FAILED)
+    print(argcomplete.shellcode(["dataflow"], shell=args.shell))
+    return EXIT_OK
+
+
+def _autocomplete(ap: argparse.ArgumentParser) -> None:
+    """Under the shell's completion hook (``_ARGCOMPLETE`` set): print the completions and exit."""
+    try:
+        import argcomplete
+    except ImportError:
+        return
+    argcomplete.autocomplete(ap)
+
+
+# ------------------------------------------------------------------------------ the parser
+
+def _add(p: argparse.ArgumentParser, *names: str, completer=None, **kw: Any) -> argparse.Action:
+    action = p.add_argument(*names, **kw)
+    if completer is not None:
+        action.completer = completer     # read by argcomplete
+    return action
+
+
+def _processes(p: argparse.ArgumentParser, default: str) -> None:
+    """One spelling on run, replay and rerun; the old flags stay as hidden aliases."""
+    _add(p, "--processes", choices=PROCESSES, default=None,
+         help="single: every component in this process (every hop a local call); multi: one worker "
+              f"process per placement group (default: {default})")
+    _add(p, "--single-process", dest="processes", action="store_const", const="single", help=argparse.SUPPRESS)
+    _add(p, "--multi-process", dest="processes", action="store_const", const="multi", help=argparse.SUPPRESS)
+    p.set_defaults(processes_default=default)
+
+
+def _record(p: argparse.ArgumentParser, default: str) -> None:
+    _add(p, "--record", metavar="PATH", completer=_files(".mcap"), help=f"the log to write (default {default})")
+    _add(p, "--no-record", action="store_true", help="write no log")
+
+
+def _clock(p: argparse.ArgumentParser, duration_help: str) -> None:
+    _add(p, "--duration", type=_duration_flag, metavar="T", help=duration_help)
+    _add(p, "--mode", choices=["sim", "realtime"],
+         help="sim: lockstep, as fast as possible; realtime: at the wall-clock pace (overrides clock.mode)")
+    _add(p, "--speed", type=_positive, metavar="X", help="realtime speed factor, e.g. 2 for twice real time")
+
+
+def _live(p: argparse.ArgumentParser) -> None:
+    _add(p, "--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
+    _add(p, "--paused", action="store_true", help="start paused (step with `dataflow ctl RUN step`)")
+
+
+def _sets(p: argparse.ArgumentParser) -> None:
+    _add(p, "--set", action="append", metavar="C.P=V", completer=_set_completer,
+         help="override a param, e.g. vehicle.mu=0.7 or clock.duration=20s (value parsed as YAML); repeatable")
+
+
+def _debug(p: argparse.ArgumentParser, default: Any) -> None:
+    _add(p, "--debug", action="store_true", default=default, help="on an error, print the traceback too")
+
+
+def _run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run a graph", description="Run a graph and record it.")
+    _add(p, "graph", completer=_files(".yaml", ".yml"), help="the graph file (YAML)")
+    _sets(p)
+    _clock(p, "simulated duration, e.g. 60s (overrides clock.duration)")
+    _record(p, "logs/<graph>-<time>.mcap")
+    _processes(p, "multi")
+    _live(p)
+    _add(p, "--host", help="run only the components placed on this host of the graph's hosts:")
+    _add(p, "--listen", nargs="+", metavar="ENDPOINT", help="extra zenoh endpoints to listen on")
+    _add(p, "--connect", nargs="+", metavar="ENDPOINT", help="zenoh endpoints to dial (a router, hosts)")
+    _add(p, "--run-id", help="the run id (hosts of one run must agree; default: learnt from the clock host)")
+    _add(p, "--start-timeout", type=_positive, metavar="S", help="how long to wait for every component [s] (60)")
+    _add(p, "--tick-timeout", type=_positive, metavar="S", help="stop when no tick completes for S seconds")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("validate", help="check a graph without running it")
-    graph_args(p)
-    p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("router", help="run a zenoh router so hosts that cannot reach each other meet")
-    p.add_argument("--listen", nargs="+", required=True, metavar="ENDPOINT", help="e.g. tcp/0.0.0.0:7447")
-    p.add_argument("--connect", nargs="+", metavar="ENDPOINT", help="other routers")
-    p.add_argument("--config", metavar="FILE", help="a zenoh config file (TLS, authentication)")
-    p.set_defaults(func=cmd_router)
-
-    p = sub.add_parser("ctl", help="control a running graph: pause, resume, step [N], seek T, speed X, status")
-    p.add_argument("run_id")
-    p.add_argument("command", choices=["pause", "resume", "step", "seek", "speed", "status"])
-    p.add_argument("value", nargs="?")
-    p.add_argument("--connect", metavar="ENDPOINT", help="the run's zenoh endpoint (default: from the run dir)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_ctl)
-
-    p = sub.add_parser("replay", help="replay a log through live components (a graph rewrite)")
-    p.add_argument("log")
-    p.add_argument("--through", metavar="GRAPH", help="the graph to run (default: the one recorded in LOG)")
-    p.add_argument("--replace", metavar="C1,C2", help="components whose outputs come from the log")
-    p.add_argument("--record", metavar="PATH")
-    p.add_argument("--no-record", action="store_true")
-    p.add_argument("--mode", choices=["sim", "realtime"])
-    p.add_argument("--speed", type=float)
-    p.add_argument("--loop", action="store_true", help="replay the window over and over (until --duration or Ctrl-C)")
-    p.add_argument("--duration", help="how long to run (simulated), e.g. 120s")
-    p.add_argument("--start", help="first time to replay (log time, e.g. 12.5s)")
-    p.add_argument("--end", help="last time to replay (log time)")
-    p.add_argument("--topics", nargs="+", metavar="PATTERN", help="replay only these topics")
-    p.add_argument("--remap", nargs="+", metavar="FROM=TO", help="log topic FROM feeds graph topic TO")
-    p.add_argument("--set", action="append", metavar="C.P=V")
-    p.add_argument("--multi-process", action="store_true", help="one process per placement group")
-    p.add_argument("--control", action="store_true", help="accept `dataflow ctl` (on by default in realtime)")
-    p.add_argument("--paused", action="store_true", help="start paused")
+def _replay_parsers(sub) -> None:
+    p = sub.add_parser("replay", help="replay a log through live components (a graph rewrite)",
+                       description="Players stand in for the --replace components and publish their "
+                                   "recorded outputs; everything else runs live under the same clock.")
+    _add(p, "log", completer=_files(".mcap"), help="the recorded log (MCAP)")
+    _add(p, "--through", metavar="GRAPH", completer=_files(".yaml", ".yml"),
+         help="the graph to run (default: the one recorded in LOG)")
+    _add(p, "--replace", metavar="C1,C2", help="components whose outputs come from the log, e.g. reference")
+    _record(p, "logs/<graph>-<time>.mcap")
+    _clock(p, "how long to run (simulated), e.g. 120s (default: the replayed window)")
+    _add(p, "--loop", action="store_true", help="replay the window over and over (until --duration or Ctrl-C)")
+    _add(p, "--start", metavar="T", help="first time to replay (log time, e.g. 12.5s)")
+    _add(p, "--end", metavar="T", help="last time to replay (log time)")
+    _add(p, "--topics", nargs="+", metavar="PATTERN", help="replay only these topics (fnmatch patterns)")
+    _add(p, "--remap", nargs="+", metavar="FROM=TO", help="log topic FROM feeds graph topic TO")
+    _sets(p)
+    _processes(p, "single")
+    _live(p)
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_replay)
 
-    p = sub.add_parser("rerun", help="run again exactly what a log was recorded from")
-    p.add_argument("log")
-    p.add_argument("--record", metavar="PATH")
-    p.add_argument("--no-record", action="store_true")
-    p.add_argument("--multi-process", action="store_true")
+    p = sub.add_parser("rerun", help="run again exactly what a log was recorded from",
+                       description="Run the graph, params and seeds recorded in LOG again.")
+    _add(p, "log", completer=_files(".mcap"), help="the log whose run to repeat (MCAP)")
+    _record(p, "logs/<graph>-<time>.mcap")
+    _processes(p, "single")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_rerun)
 
-    p = sub.add_parser("compare", help="compare two logs signal by signal")
-    p.add_argument("a")
-    p.add_argument("b")
-    p.add_argument("--signals", nargs="+", metavar="PATTERN", help="topic or topic.field patterns")
-    p.add_argument("--tol", nargs="+", metavar="SIGNAL=VALUE", help="absolute tolerance per signal pattern")
-    p.add_argument("--json", action="store_true", help="last line: a JSON list, one object per signal")
+
+def _log_parsers(sub) -> None:
+    p = sub.add_parser("compare", help="compare two logs signal by signal (exit 0 within tolerance, 1 not)")
+    _add(p, "a", metavar="A", completer=_files(".mcap"), help="the first log (MCAP)")
+    _add(p, "b", metavar="B", completer=_files(".mcap"), help="the second log (MCAP)")
+    _add(p, "--signals", nargs="+", metavar="PATTERN", help="topic or topic.field patterns (default: all)")
+    _add(p, "--tol", nargs="+", metavar="SIGNAL=VALUE", help="absolute tolerance per signal pattern")
+    _add(p, "--json", action="store_true", help="last line: a JSON list, one object per signal")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("report", help="the report the logs' graph names (report: module:function)")
-    p.add_argument("logs", nargs="+")
-    p.add_argument("--out", metavar="DIR", help="where figures and tables go")
-    p.add_argument("--json", action="store_true", help="last line of stdout: a JSON list, one object per log")
-    p.add_argument("--using", metavar="MODULE:FUNCTION", help="the report function (default: from the logs)")
+    _add(p, "logs", nargs="+", metavar="LOG", completer=_files(".mcap"), help="the logs to report on (MCAP)")
+    _add(p, "--out", metavar="DIR", help="where figures and tables go (the report's default: ./report)")
+    _add(p, "--json", action="store_true", help="stdout is only JSON: a list, one object per log")
+    _add(p, "--using", metavar="MODULE:FUNCTION",
+         help="the report function, called as f(logs, out=..., as_json=...) (default: from the logs)")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("recover", help="rebuild a valid log from a damaged one")
-    p.add_argument("broken")
-    p.add_argument("out")
+    _add(p, "broken", metavar="BROKEN", completer=_files(".mcap"), help="the damaged log (e.g. cut short by a crash)")
+    _add(p, "out", metavar="OUT", completer=_files(".mcap"), help="the log to write (every whole message kept)")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_recover)
 
     p = sub.add_parser("info", help="describe a recorded log")
-    p.add_argument("log")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--graph", action="store_true", help="print the graph the log was recorded from")
+    _add(p, "log", completer=_files(".mcap"), help="the log (MCAP)")
+    _add(p, "--json", action="store_true", help="one JSON object instead of the table")
+    _add(p, "--graph", action="store_true", help="print the graph the log was recorded from")
+    _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_info)
+
+
+def _other_parsers(sub) -> None:
+    p = sub.add_parser("validate", help="check a graph without running it")
+    _add(p, "graph", completer=_files(".yaml", ".yml"), help="the graph file (YAML)")
+    _sets(p)
+    _debug(p, argparse.SUPPRESS)
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("router", help="run a zenoh router so hosts that cannot reach each other meet")
+    _add(p, "--listen", nargs="+", required=True, metavar="ENDPOINT", help="where to listen, e.g. tcp/0.0.0.0:7447")
+    _add(p, "--connect", nargs="+", metavar="ENDPOINT", help="other routers to dial")
+    _add(p, "--config", metavar="FILE", completer=_files(".json5", ".json", ".yaml"),
+         help="a zenoh config file (TLS, authentication)")
+    _debug(p, argparse.SUPPRESS)
+    p.set_defaults(func=cmd_router)
+
+    p = sub.add_parser("ctl", help="control a running graph: pause, resume, step [N], seek T, speed X, status")
+    _add(p, "run_id", metavar="RUN-ID", help="the run id `dataflow run` printed")
+    _add(p, "command", choices=["pause", "resume", "step", "seek", "speed", "status"], help="what to do")
+    _add(p, "value", nargs="?", help="step: N ticks (1); seek: a time such as 12.5s; speed: a factor")
+    _add(p, "--connect", metavar="ENDPOINT", help="the run's zenoh endpoint (default: from the run dir)")
+    _add(p, "--json", action="store_true", help="print the run's state as JSON")
+    _debug(p, argparse.SUPPRESS)
+    p.set_defaults(func=cmd_ctl)
+
+
+def _completion_parser(sub) -> None:
+    p = sub.add_parser("completion", help="print the shell completion script",
+                       description='Shell completion: eval "$(dataflow completion bash)" (or zsh, fish) in '
+                                   'your shell\'s rc file; the same as eval "$(register-python-argcomplete dataflow)".')
+    _add(p, "shell", choices=["bash", "zsh", "fish"], help="the shell to complete in")
+    p.set_defaults(func=cmd_completion)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    ap = _Parser(prog="dataflow", description="Run, record and inspect graphs of time-stamped components.",
+                 epilog="Exit status: 0 ok, 1 a run or comparison failed, 2 bad input, 130 interrupted. "
+                        'Completion: eval "$(dataflow completion bash)".')
+    _add(ap, "--version", action="version", version=f"dataflow {__version__}", help="print the version and exit")
+    _debug(ap, False)
+    sub = ap.add_subparsers(dest="cmd", metavar="COMMAND", parser_class=_Parser,
+                            help="what to do (`dataflow COMMAND -h` for its flags)")
+    _run_parser(sub)
+    _other_parsers(sub)
+    _replay_parsers(sub)
+    _log_parsers(sub)
+    _completion_parser(sub)
     return ap
+
+
+# ------------------------------------------------------------------------------ main
+
+_BAD_PATH = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError)
+
+
+def _error_line(exc: BaseException) -> tuple[str, int]:
+    """The one line and exit status of an exception that reached the top."""
+    if isinstance(exc, (GraphError, LogError, ParamError)):
+        return str(exc), EXIT_USAGE
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted", EXIT_INTERRUPTED
+    if isinstance(exc, OSError):
+        what = exc.strerror or str(exc) or type(exc).__name__
+        where = exc.filename if exc.filename is not None else None
+        line = f"{where}: {what}" if where is not None else what
+        # a path the command line named that cannot be used is bad input; a disk that fills or
+        # fails during the work is a failed run
+        return line, EXIT_USAGE if isinstance(exc, _BAD_PATH) else EXIT_FAILED
+    tb = traceback.extract_tb(exc.__traceback__)
+    at = f"at {tb[-1].filename}:{tb[-1].lineno}; " if tb else ""
+    return f"{type(exc).__name__}: {exc} ({at}run with --debug for the traceback)", EXIT_FAILED
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
+    if "_ARGCOMPLETE" in os.environ:
+        _autocomplete(ap)            # prints the completions and exits
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = ap.parse_args(argv)
+    if args.cmd is None:             # bare `dataflow`: the help, as argparse's usage error would
+        ap.print_help(sys.stderr)
+        return EXIT_USAGE
     try:
         return args.func(args)
-    except GraphError as exc:
-        return _fail(str(exc))
-    except LogError as exc:
-        return _fail(str(exc))
-    except KeyboardInterrupt:
-        return 130
+    except BrokenPipeError:
+        raise                        # entry() quiets stdout and exits 141
+    except (Exception, KeyboardInterrupt) as exc:
+        if args.debug:
+            traceback.print_exc()
+        line, code = _error_line(exc)
+        return _fail(line, code)
 
 
 def entry() -> None:
-    sys.exit(main())
+    try:
+        code = main()
+        sys.stdout.flush()           # a closed pipe shows here for output still buffered
+    except BrokenPipeError:
+        # the reader went away (`| head -1`): nothing more to say to it; point stdout at
+        # /dev/null so the interpreter's own flush at exit stays quiet (Python's documented idiom)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        code = EXIT_PIPE
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -20,11 +20,11 @@ import yaml
 
 from .component import POLICIES, Component, Input
 from .events import EVENTS, Event, EventSource, EventSpec, get_path
-from .params import ParamError, build_params
+from .params import ParamError, build_params, param_keys
 from .units import parse_duration
 
 __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
-           "parse_graph", "parse_set", "RECORDER", "read_text", "parse_yaml", "load_yaml", "MAX_YAML_NODES",
+           "parse_graph", "parse_set", "RECORDER", "read_text", "settable_keys", "parse_yaml", "load_yaml", "MAX_YAML_NODES",
            "MAX_YAML_DEPTH"]
 
 RECORDER = "recorder"
@@ -619,6 +619,22 @@ def resolve_type(type_name: str, base_dir: pathlib.Path | None = None) -> type:
     if not (isinstance(obj, type) and issubclass(obj, Component)):
         raise ValueError(f"{type_name} is not a dataflow Component class")
     return obj
+
+
+def settable_keys(path: str | pathlib.Path) -> list[str]:
+    """The ``--set`` keys of a graph file (``clock.duration``, ``vehicle.mu``, ``vehicle.vehicle.mass``
+    ...), read from its components' ``Params`` without validating the graph (for completion)."""
+    p = pathlib.Path(path)
+    data = load_yaml(p, "graph")
+    keys = [f"clock.{k}" for k in sorted(_CLOCK_KEYS)]
+    comps = data.get("components") if isinstance(data, dict) else None
+    for name, raw in (comps or {}).items() if isinstance(comps, dict) else ():
+        try:
+            cls = resolve_type(raw.get("type"), p.resolve().parent)
+        except (ValueError, AttributeError):
+            continue
+        keys += [f"{name}.{k}" for k in param_keys(cls.Params)]
+    return keys
 
 
 def derive_seed(seed: int, name: str) -> int:
