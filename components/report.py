@@ -31,9 +31,15 @@ For each log of ``graphs/sil*.yaml`` (the graph's ``report: components.report:re
 Samples are compared where the reference is valid (inside the recording).  With several logs a
 markdown table laid out as the paper's Table "Maximum normalized errors" (rows: drive, mu and
 signal; columns PID, flat, MFC; absolute errors beside the percentages) is printed and written to
-``OUT/report.md``; PNG figures (trajectory, speed, inputs, errors: one per signal, every run
-overlaid: colour = controller, line style = mu) go to ``OUT`` (default ``./report``).  With
-``--json`` the last line of stdout is a JSON list with one object per log.
+``OUT/report.md`` (left out, with a note saying why, when two logs share a cell); PNG figures
+(trajectory, speed, inputs, errors: one per signal, every run overlaid: colour = controller, line
+style = mu) go to ``OUT`` (default ``./report``), and the last line says where.  With ``--json``
+stdout is only a JSON list with one object per log (the where line goes to stderr).
+
+A replay log (``dataflow replay``) names its replayed components' params after the log they were
+replayed from, so mu and the drive are the source run's; when the plant (``vehicle``) was replayed
+(open loop) its errors are the source run's, not the live controller's: the row says so
+(``plant_replayed_from``, ``plant_controller``) and the log stays out of the paper table.
 
 Needs matplotlib (Agg backend) for the figures.
 """
@@ -48,7 +54,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["RunData", "load_run", "metrics", "paper_table", "runs_table", "figures", "report",
+__all__ = ["RunData", "load_run", "run_params", "metrics", "paper_table", "table_clash", "runs_table",
+           "figures", "report",
            "LOST_LATERAL_M", "LOST_YAW_DEG", "CONTROLLER_ORDER"]
 
 LOST_LATERAL_M = 2.0     # [m] |e_y| against the rebuilt reference beyond which the path is lost
@@ -56,6 +63,8 @@ LOST_YAW_DEG = 30.0      # [deg] |yaw - yaw_act| beyond which the car has spun
 CONTROLLER_ORDER = ("pid", "flat", "mfc")
 _KIND_OF_CLASS = {"ModelFreeController": "mfc", "PIDController": "pid", "FlatnessController": "flat"}
 _TOPICS = ["vehicle/state", "reference/target", "controller/command"]
+_PLAYER = "dataflow.replay:Player"     # the type a replay gives the components it plays from a log
+_MAX_REPLAY_CHAIN = 8                  # a replay of a replay of ...: how far to follow the sources
 KMH_PER_MPS = 3.6
 DEG_PER_RAD = 180.0 / math.pi
 
@@ -77,11 +86,57 @@ class RunData:
     e_y_drive: np.ndarray = field(default=None)  # [m] vs the recorded drive
     e_yaw: np.ndarray = field(default=None)      # [rad] yaw - yaw_act
     e_v: np.ndarray = field(default=None)        # [m/s] V_x - V_x,act
+    replayed: dict = field(default_factory=dict)  # component -> the log it was replayed from
+    plant_controller: str | None = None          # the source run's controller when vehicle was replayed
 
 
 def _kind(meta_run: dict) -> str:
     k = meta_run.get("controller", "")
     return _KIND_OF_CLASS.get(k, k)
+
+
+def _players(meta_run: dict) -> list[str]:
+    """The components a log's graph plays from another log (a replay's rewrite)."""
+    from dataflow.graph import GraphError, parse_yaml
+    try:
+        data = parse_yaml(meta_run.get("graph") or "", "graph")[0]
+    except GraphError:
+        return []
+    comps = data.get("components") if isinstance(data, dict) else None
+    if not isinstance(comps, dict):
+        return []
+    return [n for n, c in comps.items() if isinstance(c, dict) and c.get("type") == _PLAYER]
+
+
+def _source(name: str, log: str, depth: int = 0) -> tuple[dict | None, dict, str]:
+    """(params, dataflow.run metadata, path) of component ``name`` in the log a player replayed it
+    from, following a replay of a replay up to ``_MAX_REPLAY_CHAIN`` logs; (None, {}, log) if unread."""
+    from dataflow.log import LogError, read_metadata
+    try:
+        meta = read_metadata(log).get("dataflow.run", {})
+        params = json.loads(meta.get("params", "{}")).get(name)
+    except (LogError, OSError, ValueError):
+        return None, {}, log
+    if name in _players(meta) and isinstance(params, dict) and depth < _MAX_REPLAY_CHAIN:
+        return _source(name, str(params.get("log")), depth + 1)
+    return params, meta, log
+
+
+def run_params(meta: dict) -> tuple[dict, dict, dict]:
+    """(params, replayed, source metadata): every component's params, those a replay played from a
+    log taken from that log; ``replayed`` maps each such component to its source log."""
+    params = json.loads(meta.get("params", "{}"))
+    replayed, sources = {}, {}
+    for name in _players(meta):
+        src = params.get(name, {}).get("log") if isinstance(params.get(name), dict) else None
+        if not src:
+            continue
+        p, smeta, path = _source(name, str(src))
+        replayed[name] = path
+        sources[name] = smeta
+        if p is not None:
+            params[name] = p
+    return params, replayed, sources
 
 
 def load_run(log: str | pathlib.Path) -> RunData:
@@ -90,7 +145,7 @@ def load_run(log: str | pathlib.Path) -> RunData:
     from dataflow.log import read_metadata
 
     meta = read_metadata(log).get("dataflow.run", {})
-    params = json.loads(meta.get("params", "{}"))
+    params, replayed, sources = run_params(meta)
     mu = float(params.get("vehicle", {}).get("mu", float("nan")))
     drive = pathlib.Path(str(params.get("reference", {}).get("source", ""))).stem
     sig = load_signals(log, _TOPICS)
@@ -110,7 +165,8 @@ def load_run(log: str | pathlib.Path) -> RunData:
         if len(ic) == len(common):
             cmd = c[ic][np.argsort(jv)]
     run = RunData(log=str(log), controller=_kind(meta), mu=mu, drive=drive, params=params,
-                  t=common * 1e-9, veh=veh, ref=ref, cmd=cmd)
+                  t=common * 1e-9, veh=veh, ref=ref, cmd=cmd, replayed=replayed,
+                  plant_controller=_kind(sources["vehicle"]) or None if "vehicle" in sources else None)
     X, Y = veh["x"], veh["y"]
     psi = ref["psi"]
     run.e_y = -np.sin(psi) * (X - ref["x"]) + np.cos(psi) * (Y - ref["y"])
@@ -166,6 +222,9 @@ def metrics(run: RunData) -> dict:
         "lost_path_reason": why,
         "drive": run.drive,
         "duration_s": float(run.t[-1] - run.t[0]) if len(run.t) else 0.0,
+        "replayed": sorted(run.replayed),
+        "plant_replayed_from": run.replayed.get("vehicle"),
+        "plant_controller": run.plant_controller,
     }
     if run.cmd is not None and len(run.t) > 1:
         dt = np.diff(run.t)
@@ -198,15 +257,28 @@ def _cell(m: dict, row: str) -> str:
 _ROWS = (("vx", "V_x %"), ("yaw", "yaw %"), ("lat", "lateral %"))
 
 
-def paper_table(ms: list[dict]) -> str | None:
-    """The paper's Table "Maximum normalized errors" (rows: [drive,] mu, signal; columns: PID,
-    flat, MFC), absolute errors in brackets.  None if two logs share a (drive, mu, controller) cell."""
+def _cell_key(m: dict) -> tuple:
+    return (m.get("drive", ""), m["mu"], m["controller"])
+
+
+def table_clash(ms: list[dict]) -> tuple[dict, dict] | None:
+    """The first two runs that share a (drive, mu, controller) cell of the paper table, or None."""
     cells: dict[tuple, dict] = {}
     for m in ms:
-        key = (m.get("drive", ""), m["mu"], m["controller"])
+        key = _cell_key(m)
         if key in cells:
-            return None
+            return cells[key], m
         cells[key] = m
+    return None
+
+
+def paper_table(ms: list[dict]) -> str | None:
+    """The paper's Table "Maximum normalized errors" (rows: [drive,] mu, signal; columns: PID,
+    flat, MFC), absolute errors in brackets.  None if two logs share a (drive, mu, controller) cell
+    (:func:`table_clash` says which)."""
+    if table_clash(ms) is not None:
+        return None
+    cells = {_cell_key(m): m for m in ms}
     drives = sorted({k[0] for k in cells})
     kinds = [k for k in CONTROLLER_ORDER if any(c[2] == k for c in cells)]
     kinds += sorted({c[2] for c in cells} - set(kinds))
@@ -223,6 +295,15 @@ def paper_table(ms: list[dict]) -> str | None:
     return "\n".join(lines)
 
 
+def _who(m: dict) -> str:
+    """The controller column: the live controller, and whose plant errors a replay shows."""
+    src = m.get("plant_replayed_from")
+    if not src:
+        return m["controller"]
+    by = m.get("plant_controller") or "?"
+    return f"{m['controller']} (plant replayed: {by}'s errors, from {pathlib.Path(src).name})"
+
+
 def runs_table(ms: list[dict]) -> str:
     """One row per log."""
     cols = ["log", "controller", "mu", "V_x %", "yaw %", "Y %", "V_x km/h", "yaw deg", "e_y m",
@@ -231,7 +312,7 @@ def runs_table(ms: list[dict]) -> str:
     for m in ms:
         lost = "-" if m["lost_path_at_s"] is None else f"{m['lost_path_at_s']:.2f} s ({m['lost_path_reason']})"
         lines.append("| " + " | ".join([
-            pathlib.Path(m["log"]).name, m["controller"], f"{m['mu']:g}", _g(m["vx_pct"]),
+            pathlib.Path(m["log"]).name, _who(m), _g(m["mu"]), _g(m["vx_pct"]),
             _g(m["yaw_pct"]), _g(m["lat_pct"]), _g(m["vx_abs_kmh"]), _g(m["yaw_abs_deg"]),
             _g(m["lat_abs_m"]), _g(m["lat_vs_drive_m"]), _g(m.get("steer_rate_rms_dps")), lost]) + " |")
     return "\n".join(lines)
@@ -244,7 +325,7 @@ _STYLES = {1.0: "-", 0.7: "--", 0.5: ":", 0.3: "-."}
 
 
 def _label(run: RunData, drives: int) -> str:
-    s = f"{run.controller} mu={run.mu:g}"
+    s = f"{run.controller} mu={run.mu:g}" + (" (replayed plant)" if "vehicle" in run.replayed else "")
     return s + (f" ({run.drive})" if drives > 1 else "")
 
 
@@ -384,9 +465,34 @@ def _json_num(x):
     return x
 
 
+def _notes(ms: list[dict]) -> list[str]:
+    """Why a run, or the paper table, is left out; where a run loses the path."""
+    out = []
+    live = [m for m in ms if not m.get("plant_replayed_from")]
+    for m in ms:
+        if m.get("plant_replayed_from") and len(ms) > 1:
+            out.append(f"- {pathlib.Path(m['log']).name} is left out of the paper table: its plant was "
+                       f"replayed from {m['plant_replayed_from']}, so its errors are those of the "
+                       f"{m.get('plant_controller') or '?'} run, not of {m['controller']}")
+    clash = table_clash(live) if len(live) > 1 else None
+    if clash is not None:
+        a, b = clash
+        out.append(f"- the paper-layout table is left out: {pathlib.Path(a['log']).name} and "
+                   f"{pathlib.Path(b['log']).name} share its cell (drive {a.get('drive') or '?'}, "
+                   f"mu {_g(a['mu'])}, {a['controller']}) and a cell holds one run; report them separately")
+    for m in ms:
+        if m["lost_path_at_s"] is not None:
+            out.append(f"- {pathlib.Path(m['log']).name} ({m['controller']}, mu = {_g(m['mu'])}) "
+                       f"loses the path at t = {m['lost_path_at_s']:.2f} s: {m['lost_path_reason']}")
+    return out
+
+
 def report(logs: list[pathlib.Path], out: pathlib.Path | None = None, as_json: bool = False,
            plots: bool = True) -> int:
-    """``dataflow report``: print the tables, write the figures; exit status (0 ok, 2 bad log)."""
+    """``dataflow report``: print the tables, write the figures; exit status (0 ok, 2 bad log).
+
+    With ``as_json`` stdout is one line of JSON; what was written where goes to stderr."""
+    default_out = out is None
     out = pathlib.Path("report") if out is None else pathlib.Path(out)
     runs, ms = [], []
     for log in logs:
@@ -398,21 +504,21 @@ def report(logs: list[pathlib.Path], out: pathlib.Path | None = None, as_json: b
         runs.append(r)
         ms.append(metrics(r))
     text = ["## Maximum normalized errors (%), absolute errors in brackets", ""]
-    table = paper_table(ms)
-    if len(ms) > 1 and table is not None:
+    live = [m for m in ms if not m.get("plant_replayed_from")]
+    table = paper_table(live) if len(live) > 1 else None
+    if table is not None:
         text += [table, ""]
-    text += [runs_table(ms), ""]
-    for m in ms:
-        if m["lost_path_at_s"] is not None:
-            text.append(f"- {pathlib.Path(m['log']).name} ({m['controller']}, mu = {m['mu']:g}) "
-                        f"loses the path at t = {m['lost_path_at_s']:.2f} s: {m['lost_path_reason']}")
+    text += [runs_table(ms), ""] + _notes(ms)
     md = "\n".join(text).rstrip() + "\n"
-    print(md)
+    human = sys.stderr if as_json else sys.stdout
+    if not as_json:
+        print(md)
     if plots:
         out.mkdir(parents=True, exist_ok=True)
         (out / "report.md").write_text(md)
         paths = figures(runs, ms, out)
-        print("figures: " + ", ".join(str(p) for p in paths))
+        print(f"report written to {out}/{' (the default: pass --out DIR)' if default_out else ''}: "
+              + ", ".join(["report.md"] + [p.name for p in paths]), file=human)
     if as_json:
         print(json.dumps([{k: _json_num(v) for k, v in m.items()} for m in ms]))
     return 0

@@ -71,9 +71,10 @@ def _independent(log):
 
 
 def _json_report(capsys, paths, out):
+    """(the markdown report's lines, the JSON rows): with as_json stdout is only the JSON."""
     assert report(paths, out=out, as_json=True) == 0
-    lines = capsys.readouterr().out.strip().splitlines()
-    return lines, json.loads(lines[-1])
+    rows = json.loads(capsys.readouterr().out)
+    return (pathlib.Path(out) / "report.md").read_text().splitlines(), rows
 
 
 def test_report_numbers_match_an_independent_computation(logs, capsys, tmp_path):
@@ -125,3 +126,76 @@ def test_report_cli_dispatches_from_the_graph_and_rejects_other_logs(logs, tmp_p
     # a log without the SIL topics: exit status 2, one line
     drive = ROOT / "data" / "reference_drive.mcap"
     assert report([drive], out=tmp_path / "x", as_json=True) == 2
+
+
+def test_report_json_puts_only_json_on_stdout_and_says_where_the_files_went(logs, tmp_path, capsys,
+                                                                            monkeypatch):
+    from dataflow.cli import main
+    assert main(["report", str(logs["mfc"]), str(logs["pid"]), "--json", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr()
+    rows = json.loads(out.out)                      # the whole of stdout is one JSON document
+    assert out.out.count("\n") == 1 and [r["controller"] for r in rows] == ["mfc", "pid"]
+    assert out.err == (f"report written to {tmp_path / 'r'}/: report.md, trajectory.png, speed.png, "
+                       "inputs.png, errors.png\n")
+    # without --out: the default folder, and the line says it is the default
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", str(logs["mfc"])]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last == ("report written to report/ (the default: pass --out DIR): report.md, trajectory.png, "
+                    "speed.png, inputs.png, errors.png")
+    assert (tmp_path / "report" / "trajectory.png").stat().st_size > 10_000
+
+
+def test_two_logs_in_one_cell_leave_the_paper_table_out_with_a_note(logs, tmp_path, capsys):
+    import shutil
+    twin = tmp_path / "twin.mcap"
+    shutil.copy(logs["mfc"], twin)
+    assert report([logs["mfc"], twin], out=tmp_path / "r") == 0
+    text = capsys.readouterr().out
+    assert "| mu | signal |" not in text
+    assert ("- the paper-layout table is left out: a.mcap and twin.mcap share its cell (drive "
+            "reference_drive, mu 1, mfc) and a cell holds one run; report them separately") in text
+
+
+@pytest.fixture(scope="module")
+def replays(logs, tmp_path_factory):
+    """An open-loop replay (recorded plant, live PID) and a closed-loop one (recorded reference)."""
+    from dataflow.replay import replay_graph
+    d = tmp_path_factory.mktemp("replays")
+    out = {}
+    for name, replace, through in (("open", ["vehicle", "observer", "reference"], ROOT / "graphs" / "sil_pid.yaml"),
+                                   ("closed", ["reference"], None)):
+        g = replay_graph(logs["mfc"], replace=replace, through=through)
+        res = run_single(g, record_path=d / f"{name}.mcap", progress=False)
+        assert res.status == "completed", res.error
+        out[name] = d / f"{name}.mcap"
+    return out
+
+
+def test_an_open_loop_replay_row_names_the_replayed_plant_and_its_source_params(logs, replays, capsys,
+                                                                                tmp_path):
+    lines, rows = _json_report(capsys, [replays["open"], logs["mfc"]], tmp_path / "r")
+    rep, src = rows
+    # mu and the drive come from the log the plant and the reference were replayed from
+    assert (rep["mu"], rep["drive"]) == (1.0, "reference_drive") == (src["mu"], src["drive"])
+    assert rep["controller"] == "pid"          # the live controller ...
+    assert (rep["plant_replayed_from"], rep["plant_controller"]) == (str(logs["mfc"]), "mfc")
+    assert rep["replayed"] == ["observer", "reference", "vehicle"]
+    # ... but the plant is the recorded one: its errors are the source run's, to the bit
+    for k in ("vx_pct", "yaw_pct", "lat_pct", "vx_abs_kmh", "yaw_abs_deg", "lat_abs_m", "lat_vs_drive_m"):
+        assert rep[k] == src[k], k
+    assert rep["steer_rate_rms_dps"] != src["steer_rate_rms_dps"]   # the live PID's commands
+    assert src["plant_replayed_from"] is None and src["replayed"] == []
+    report([replays["open"], logs["mfc"]], out=tmp_path / "r")
+    text = capsys.readouterr().out
+    assert "| open.mcap | pid (plant replayed: mfc's errors, from a.mcap) | 1 |" in text
+    assert (f"- open.mcap is left out of the paper table: its plant was replayed from {logs['mfc']}, "
+            "so its errors are those of the mfc run, not of pid") in text
+
+
+def test_a_closed_loop_replay_keeps_its_live_plant_and_finds_the_drive_in_the_source(logs, replays, capsys,
+                                                                                   tmp_path):
+    _, rows = _json_report(capsys, [replays["closed"]], tmp_path / "r")
+    (row,) = rows
+    assert (row["controller"], row["mu"], row["drive"]) == ("mfc", 1.0, "reference_drive")
+    assert row["replayed"] == ["reference"] and row["plant_replayed_from"] is None
