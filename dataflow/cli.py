@@ -548,7 +548,9 @@ _BAD_PATH = (FileNotFoundError, PermissionError, IsADirectoryError, NotADirector
 
 def _error_line(exc: BaseException) -> tuple[str, int]:
     """The one line and exit status of an exception that reached the top."""
-    if isinstance(exc, (GraphError, LogError, ParamError)):
+    if isinstance(exc, ParamError):
+        return f"{exc.key}: {exc.message}" if exc.key else exc.message, EXIT_USAGE
+    if isinstance(exc, (GraphError, LogError)):
         return str(exc), EXIT_USAGE
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", EXIT_INTERRUPTED

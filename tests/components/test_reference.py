@@ -157,7 +157,8 @@ def test_recorded_reference_errors(tmp_path):
 
     from components.reference import RecordedReference
 
-    with pytest.raises(FileNotFoundError):
+    from dataflow import ParamError
+    with pytest.raises(ParamError, match=f"^no such file: {tmp_path / 'none.mcap'}$"):   # an InputFile: checked when built
         Harness(RecordedReference, params={"source": str(tmp_path / "none.mcap")})
     log = tmp_path / "drive.mcap"
     _write_drive(log, topic="observer/state")
@@ -167,7 +168,6 @@ def test_recorded_reference_errors(tmp_path):
                                            "origin": "zero"})
     o = h.step()["target"]
     assert o.x == 0.0 and o.y == 0.0 and o.psi == 0.0
-    from dataflow import ParamError
     with pytest.raises(ParamError):
         Harness(RecordedReference, params={"source": str(log), "origin": "nowhere"})
     with pytest.raises(ParamError):
