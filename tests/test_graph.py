@@ -165,3 +165,15 @@ def test_set_reads_exponent_numbers_and_graph_errors_pickle():
     assert g.components["gain"].params.k == 100000.0
     e = pickle.loads(pickle.dumps(GraphError("g.yaml", 3, "name", "bad")))
     assert str(e) == "g.yaml:3: name: bad"
+
+
+def test_settable_keys_come_from_the_params_even_of_a_graph_that_does_not_validate(tmp_path):
+    from dataflow.graph import settable_keys
+    p = tmp_path / "half.yaml"
+    p.write_text(GOOD.replace("inputs: {x: src/out}", "inputs: {x: nowhere/out}")
+                 + "  typo:\n    type: tests.kit:Nope\n")
+    with pytest.raises(GraphError):
+        load_graph(p)
+    keys = settable_keys(p)
+    assert [k for k in keys if not k.startswith("clock.")] == ["src.scale", "src.lag", "src.every", "gain.k"]
+    assert "clock.duration" in keys and "clock.period" in keys

@@ -51,3 +51,30 @@ def test_paths_resolve_against_the_graph_folder(tmp_path):
     p = build_params(P, {"source": "../data/drive.mcap"}, base_dir=tmp_path / "graphs")
     assert p.source == (tmp_path / "data" / "drive.mcap").resolve()
     assert build_params(P, {"source": "/abs/x"}, base_dir=tmp_path).source == pathlib.Path("/abs/x")
+
+
+def test_param_keys_list_every_dotted_key_for_completion():
+    from dataflow.params import param_keys
+    assert param_keys(P) == ["n", "x", "on", "mode", "gains", "loop", "loop.alpha", "loop.kp", "source"]
+
+
+def test_markers_hold_inside_containers(tmp_path):
+    import math
+    from typing import Annotated
+    from dataflow import AllowNonFinite, InputFile
+
+    @dataclass(frozen=True)
+    class C:
+        files: tuple[InputFile, ...] = ()
+        limits: dict[str, Annotated[float, AllowNonFinite]] = field(default_factory=dict)
+        gains: dict[str, float] = field(default_factory=dict)
+
+    (tmp_path / "a").write_text("")
+    c = build_params(C, {"files": ["a"], "limits": {"hi": float("inf")}}, base_dir=tmp_path)
+    assert c.files == (tmp_path / "a",) and c.limits == {"hi": math.inf}
+    with pytest.raises(ParamError) as ei:
+        build_params(C, {"files": ["a", "b"]}, base_dir=tmp_path)
+    assert (ei.value.key, ei.value.message) == ("files[1]", f"no such file: {tmp_path / 'b'}")
+    with pytest.raises(ParamError) as ei:
+        build_params(C, {"gains": {"kp": float("nan")}}, base_dir=tmp_path)
+    assert (ei.value.key, ei.value.message) == ("gains.kp", "expected a finite number, got nan")
