@@ -32,7 +32,7 @@ _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = {"name", "description", "seed", "clock", "record", "components", "report", "hosts", "clock_host",
              "cpus", "events"}
 _CLOCK_KEYS = {"period", "duration", "mode", "speed", "window", "start"}
-_RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size"}
+_RECORD_KEYS = {"topics", "exclude", "process", "host", "compression", "chunk_size", "chunk_duration"}
 _COMP_KEYS = {"type", "params", "inputs", "period", "process", "host", "description"}
 _INPUT_KEYS = {"from", "delay", "policy", "tolerance"}
 _EVENT_KEYS = {"name", "at", "when", "set", "description"}
@@ -102,6 +102,7 @@ class RecordSpec:
     exclude: tuple[str, ...] = ()
     compression: str = "zstd"
     chunk_size: int = 1 << 20
+    chunk_duration: int | None = None    # [ns] of sim time a chunk spans at most (None: no bound)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -479,7 +480,15 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
     chunk = raw.get("chunk_size", 1 << 20)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1024:
         raise ctx.err(("record", "chunk_size"), f"expected an integer >= 1024 (bytes), got {chunk!r}")
-    return RecordSpec(pats[0], pats[1], comp, chunk)
+    dur = raw.get("chunk_duration")
+    if dur is not None:
+        try:
+            dur = parse_duration(dur)
+            if dur <= 0:
+                raise ValueError(f"expected a duration > 0 such as 1s, got {raw['chunk_duration']!r}")
+        except ValueError as exc:
+            raise ctx.err(("record", "chunk_duration"), str(exc)) from None
+    return RecordSpec(pats[0], pats[1], comp, chunk, dur)
 
 
 def resolve_type(type_name: str, base_dir: pathlib.Path | None = None) -> type:
@@ -755,7 +764,8 @@ def _recorder_spec(raw: dict, rec: RecordSpec, specs: dict[str, ComponentSpec], 
     chosen = [t for t in topics if any(fnmatch.fnmatchcase(t, p) for p in rec.topics)
               and not any(fnmatch.fnmatchcase(t, p) for p in rec.exclude)]
     edges = tuple(EdgeSpec(t, *t.split("/"), delay=0, policy="fifo") for t in chosen)
-    params = Recorder.Params(compression=rec.compression, chunk_size=rec.chunk_size)
+    params = Recorder.Params(compression=rec.compression, chunk_size=rec.chunk_size,
+                             chunk_duration=rec.chunk_duration)
     process = raw.get("process", RECORDER)
     if not isinstance(process, str) or not re.match(r"^[A-Za-z0-9_.-]+$", process):
         raise ctx.err(("record", "process"), f"expected a process name, got {process!r}")

@@ -7,6 +7,12 @@ message to the chunk buffer with one ``struct`` call and writes the same format:
 chunk and metadata indexes, summary offsets) and CRCs, as the MCAP specification lays it out.
 Files are read back by the ``mcap`` package's reader in the tests.  Schemas and channels go into
 the data section before any chunk, so a file cut short still says what its messages are.
+
+A chunk is closed when its uncompressed records reach ``chunk_size`` bytes or, if
+``chunk_duration`` is given, when a message is published ``chunk_duration`` [ns] or more after the
+chunk's first one: what a killed writer loses (the chunk it was building) is bounded by both.
+The statistics list message counts only for channels that have messages, as the ``mcap``
+package's writers do (MCAP checkers reject a count of 0 for a channel no message uses).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 _MSG = struct.Struct("<BQHIQQ")       # opcode, length, channel, sequence, log_time, publish_time
 _REC = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_NEVER = 1 << 64      # a publish time no message reaches
 
 
 def _str(s: str) -> bytes:
@@ -49,11 +56,15 @@ class McapWriter:
     """Write an MCAP file to a binary stream (call :meth:`finish` to write the summary)."""
 
     def __init__(self, stream: BinaryIO, *, chunk_size: int = 1 << 20, compression: str = "zstd",
-                 profile: str = "", library: str = "dataflow"):
+                 profile: str = "", library: str = "dataflow", chunk_duration: int | None = None):
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"unknown compression {compression!r}")
+        if chunk_duration is not None and chunk_duration <= 0:
+            raise ValueError(f"chunk_duration must be > 0 ns, got {chunk_duration!r}")
         self.f = stream
         self.chunk_size = chunk_size
+        self.chunk_duration = chunk_duration     # [ns] of publish time, None: no time bound
+        self._flush_at = _NEVER                  # [ns] publish time that closes the chunk being built
         self.compression = "" if compression == "none" else compression
         if compression == "zstd":
             import zstandard
@@ -111,7 +122,11 @@ class McapWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0) -> None:
+        if publish_time >= self._flush_at:       # the chunk spans chunk_duration of publish time
+            self._flush_chunk()
         buf = self._buf
+        if not buf and self.chunk_duration is not None:
+            self._flush_at = publish_time + self.chunk_duration
         idx = self._index.get(channel_id)
         if idx is None:
             idx = self._index[channel_id] = []
@@ -172,6 +187,7 @@ class McapWriter:
         self._buf = bytearray()
         self._index = {}
         self._c0, self._c1 = None, 0
+        self._flush_at = _NEVER
 
     def finish(self) -> None:
         if self._finished:
@@ -194,7 +210,7 @@ class McapWriter:
                 self.pos += len(r)
             groups.append((op_group, start, self.pos - start))
 
-        counts = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in sorted(self._counts.items()))
+        counts = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in sorted(self._counts.items()) if n)
         stats = _record(OP_STATISTICS, _U64.pack(self._n_messages) + _U16.pack(self._n_schemas)
                         + _U32.pack(len(self._channel_ids)) + _U32.pack(0) + _U32.pack(self._n_metadata)
                         + _U32.pack(self._n_chunks) + _U64.pack(self._t0 or 0) + _U64.pack(self._t1)

@@ -5,7 +5,10 @@ One channel per topic (``component/port``), ``log_time`` = the sample's time ``t
 with latency; replay uses it to publish the sample on the same tick), the sample's ``seq`` as
 the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
 message encoding (the wire bytes as they are, which Foxglove and ROS 2 tools read).  The file is
-chunked (zstd by default) and indexed, so a time window reads without scanning.  Metadata
+chunked (zstd by default) and indexed, so a time window reads without scanning.  A chunk is
+written when it holds ``chunk_size`` bytes (1 MiB: about 4 s of the SIL graphs) or, with
+``chunk_duration`` (the graph's ``record: {chunk_duration: 1s}``), when it spans that much sim
+time: a killed recorder loses only the chunk it was building, so at most that much.  Metadata
 ``dataflow.run`` holds the graph as run, the run id, the seeds and the package versions;
 ``dataflow.summary`` (written on every way out, normal or not) says how the run ended.
 """
@@ -40,7 +43,8 @@ class Recorder(Component):
     class Params:
         path: pathlib.Path | None = None
         compression: str = "zstd"
-        chunk_size: int = 1 << 20
+        chunk_size: int = 1 << 20              # [bytes] of uncompressed records a chunk holds at most
+        chunk_duration: int | None = None      # [ns] of sim time (publish time) a chunk spans at most
 
     def __init__(self, *a: Any, **kw: Any):
         super().__init__(*a, **kw)
@@ -66,7 +70,8 @@ class Recorder(Component):
         # process loses at most the chunk being built (see `dataflow recover`)
         self._file = open(path, "wb", buffering=0)
         w = McapWriter(self._file, chunk_size=self.params.chunk_size, compression=self.params.compression,
-                       profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip())
+                       profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip(),
+                       chunk_duration=self.params.chunk_duration)
         self.writer = w
         schemas: dict[str, int] = {}
         topics: dict[str, type[Message]] = {t: m for t, m in self.info.get("topics", {}).items()
