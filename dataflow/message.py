@@ -15,16 +15,28 @@ a single-process one.
 The wire layout is XCDR1 little-endian (the 4-byte encapsulation header ``00 01 00 00`` followed
 by the fields, each aligned to its size), and the schema is the matching ``ros2msg`` text.  That
 is what ROS 2 and Foxglove read from an MCAP file, so a recorded log opens in Foxglove as is.
+A type with no field is written as ROS 2 writes one: the header and one zero byte (the
+``structure_needs_at_least_one_member`` of ROS 2's IDL).  The schema name is
+``pkg/msg/ClassName`` with ``pkg`` the top-level module made a valid ROS 2 package name
+(``__main__`` -> ``main``).
+
+:meth:`Message.from_bytes` also reads what other writers produce: up to 3 bytes of trailing
+padding (ROS 2's serializers pad a message to a multiple of 4 bytes), any encapsulation options,
+and the 4-byte form of a fieldless message that dataflow wrote before 0.2; the decoded message
+holds the canonical bytes.
 """
 
 from __future__ import annotations
 
+import re
 import struct
 from typing import Any, ClassVar
 
-__all__ = ["Message", "message_type_by_name", "message_type_from_schema"]
+__all__ = ["Message", "SchemaError", "message_type_by_name", "message_type_from_schema", "package_name"]
 
 _CDR_HEADER = b"\x00\x01\x00\x00"
+_CDR_LE = b"\x00\x01"          # the encapsulation kind: plain CDR, little-endian
+_MAX_PAD = 3                    # trailing pad bytes accepted: XCDR's 2-bit padding count
 
 # python annotation -> (struct code, alignment, ros2msg type name)
 _FIELD_TYPES: dict[Any, tuple[str, int, str]] = {
@@ -37,6 +49,23 @@ _FIELD_TYPES: dict[Any, tuple[str, int, str]] = {
 }
 
 _REGISTRY: dict[str, type["Message"]] = {}
+
+
+class SchemaError(ValueError):
+    """A ``ros2msg`` schema that dataflow cannot turn into a message type (``reason`` says why)."""
+
+    def __init__(self, name: str, reason: str):
+        super().__init__(f"schema {name}: {reason}")
+        self.reason = reason
+
+
+def package_name(module: str) -> str:
+    """A valid ROS 2 package name (lower-case letters, digits and single underscores, starting with
+    a letter, not ending with an underscore) from a module's top-level name: ``__main__`` -> ``main``;
+    a valid name is returned as is."""
+    s = re.sub(r"[^a-z0-9]+", "_", module.split(".")[0].lower())
+    s = re.sub(r"^[^a-z]+", "", s).rstrip("_")
+    return s or "dataflow"
 
 
 def message_type_by_name(name: str) -> type["Message"] | None:
@@ -90,13 +119,15 @@ class Message:
                 default = cls.__dict__[name]
                 defaults[name] = default
                 delattr(cls, name)
+        if not names:
+            fmt += "x"      # ROS 2's structure_needs_at_least_one_member: one zero byte
         cls.fields = tuple(names)
         cls.field_types = tuple(types)
         cls.defaults = defaults
         cls._struct = struct.Struct(fmt)
         cls.size = 4 + cls._struct.size
         cls._index = {n: i for i, n in enumerate(names)}
-        pkg = cls.__module__.split(".")[0] or "dataflow"
+        pkg = package_name(cls.__module__)
         cls.schema_name = cls.__dict__.get("_schema_name") or f"{pkg}/msg/{cls.__name__}"
         cls.schema_text = "".join(f"{t} {n}\n" for t, n in zip(types, names))
         for i, n in enumerate(names):
@@ -128,14 +159,27 @@ class Message:
 
     @classmethod
     def from_bytes(cls, data: bytes | bytearray | memoryview) -> "Message":
-        """Decode bytes produced by :meth:`to_bytes`; raises ValueError on a wrong size or header."""
+        """Decode bytes produced by :meth:`to_bytes` or by another CDR writer (see the module
+        docstring); raises ValueError on a wrong size or header."""
         if len(data) != cls.size or bytes(data[:4]) != _CDR_HEADER:
-            raise ValueError(
-                f"{cls.schema_name}: expected {cls.size} bytes with a CDR header, got {len(data)}")
+            data = cls._canonical(data)
         self = cls.__new__(cls)
         self._raw = bytes(data)
         self._vals = None
         return self
+
+    @classmethod
+    def _canonical(cls, data: bytes | bytearray | memoryview) -> bytes:
+        """The canonical encoding of CDR bytes that are not exactly :meth:`to_bytes`'s."""
+        n, size = len(data), cls.size
+        if bytes(data[:2]) != _CDR_LE or n < 4:
+            raise ValueError(f"{cls.schema_name}: expected {size} bytes with a CDR header, got {n} "
+                             f"starting {bytes(data[:4]).hex(' ') or 'with nothing'}")
+        if size <= n <= size + _MAX_PAD:        # trailing padding, options: drop them
+            return _CDR_HEADER + bytes(data[4:size])
+        if n == 4 and not cls.fields:           # a fieldless message without its pad byte
+            return _CDR_HEADER + b"\x00"
+        raise ValueError(f"{cls.schema_name}: expected {size} bytes with a CDR header, got {n}")
 
     def values(self) -> tuple:
         v = self._vals
@@ -187,7 +231,7 @@ def message_type_from_schema(name: str, text: str) -> type[Message]:
             continue
         parts = line.split()
         if len(parts) != 2 or parts[0] not in _ROS_TO_PY:
-            raise ValueError(f"schema {name}: unsupported line {line!r}")
+            raise SchemaError(name, f"unsupported line {line!r}")
         ann[parts[1]] = _ROS_TO_PY[parts[0]]
     ns = {"__annotations__": ann, "_schema_name": name, "__module__": name.split("/")[0]}
     if known is not None:  # same name, other fields: do not overwrite the registered class

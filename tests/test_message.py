@@ -1,9 +1,11 @@
+import io
+import re
 import struct
 
 import pytest
 
 from dataflow import Message
-from dataflow.message import message_type_from_schema
+from dataflow.message import message_type_from_schema, package_name
 
 
 class Mixed(Message):
@@ -69,3 +71,73 @@ def test_a_log_schema_decodes_without_the_class():
     m = cls(u=2.0, k=7, ok=True)
     assert cls.from_bytes(m.to_bytes()).to_dict() == {"u": 2.0, "k": 7, "ok": True}
     assert message_type_from_schema(Pair.schema_name, Pair.schema_text) is Pair
+
+
+class Empty(Message):
+    pass
+
+
+class Trio(Message):
+    a: float = 0.0
+    b: float = 0.0
+    ok: bool = False
+
+
+def test_a_fieldless_message_is_written_as_ros2_writes_it_and_read_in_both_forms():
+    assert Empty().to_bytes() == b"\x00\x01\x00\x00\x00" and Empty.size == 5   # the pad byte
+    assert Empty.schema_text == "" and Empty().to_dict() == {}
+    old = Empty.from_bytes(b"\x00\x01\x00\x00")                                 # dataflow 0.1.0's form
+    assert old == Empty() and old.to_bytes() == Empty().to_bytes()
+    with pytest.raises(ValueError, match="expected 5 bytes"):
+        Empty.from_bytes(b"\x00\x01\x00")
+
+
+def test_from_bytes_accepts_trailing_padding_and_keeps_the_canonical_bytes():
+    m = Trio(a=1.5, b=-2.0, ok=True)
+    raw = m.to_bytes()
+    assert len(raw) == Trio.size == 21
+    for pad in (1, 2, 3):                        # ROS 2 pads to a multiple of 4: 24 bytes
+        back = Trio.from_bytes(raw + b"\x00" * pad)
+        assert back == m and back.to_bytes() == raw
+    assert Trio.from_bytes(b"\x00\x01\x00\x03" + raw[4:] + bytes(3)).to_bytes() == raw   # options: 3 pads
+    with pytest.raises(ValueError, match="tests/msg/Trio: expected 21 bytes with a CDR header, got 25"):
+        Trio.from_bytes(raw + bytes(4))
+    with pytest.raises(ValueError, match="got 21 starting 00 00 00 00"):      # big-endian CDR
+        Trio.from_bytes(b"\x00\x00\x00\x00" + raw[4:])
+
+
+ROS2_PACKAGE = re.compile(r"^(?!.*__)(?!.*_$)[a-z][a-z0-9_]*$")   # rosidl_adapter's pattern
+
+
+@pytest.mark.parametrize("module, pkg", [
+    ("__main__", "main"), ("components.vehicle", "components"), ("tests", "tests"), ("My-Pkg.x", "my_pkg"),
+    ("_a__b_", "a_b"), ("9lives", "lives"), ("__", "dataflow"),
+])
+def test_the_schema_package_is_a_valid_ros2_package_name(module, pkg):
+    assert package_name(module) == pkg and ROS2_PACKAGE.match(pkg)
+
+
+def test_a_type_defined_in_main_gets_a_valid_schema_name():
+    cls = type("MainThing", (Message,), {"__annotations__": {"x": "float"}, "__module__": "__main__"})
+    assert cls.schema_name == "main/msg/MainThing"
+
+
+def test_foxglove_s_ros2_decoder_reads_these_messages():
+    mcap_ros2 = pytest.importorskip("mcap_ros2.decoder")
+    from mcap.reader import make_reader
+
+    from dataflow.mcap_writer import McapWriter
+    main_type = type("MainPoint", (Message,), {"__annotations__": {"x": "float", "n": "int"}, "__module__": "__main__"})
+    msgs = {"e": Empty(), "t": Trio(a=0.5, b=2.0, ok=True), "m": main_type(x=3.0, n=-4)}
+    b = io.BytesIO()
+    w = McapWriter(b, profile="ros2")
+    for topic, m in msgs.items():
+        sid = w.register_schema(type(m).schema_name, "ros2msg", type(m).schema_text.encode())
+        w.add_message(w.register_channel(topic, "cdr", sid), 1, m.to_bytes(), 1)
+    w.finish()
+    b.seek(0)
+    got = {ch.topic: d for _, ch, _, d in make_reader(b, decoder_factories=[mcap_ros2.DecoderFactory()])
+           .iter_decoded_messages()}
+    assert (got["t"].a, got["t"].b, got["t"].ok) == (0.5, 2.0, True)
+    assert (got["m"].x, got["m"].n) == (3.0, -4)
+    assert type(got["e"]).__name__ == "Empty"
