@@ -15,8 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .log import LogError, fast_messages, log_info
-from .message import message_type_from_schema
+from .log import LogError, fast_messages, log_info, log_summary, topic_type
 
 __all__ = ["SignalDiff", "compare_logs", "load_signals", "parse_tolerances"]
 
@@ -59,23 +58,37 @@ def _dtype(cls) -> np.dtype:
 
 
 def load_signals(path, topics: list[str] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """{topic: (times [ns] int64 array, structured array of the decoded messages)}."""
-    from .log import _summary, _check
-    s = _summary(_check(path))
-    types = {ch.topic: message_type_from_schema(s.schemas[ch.schema_id].name, s.schemas[ch.schema_id].data.decode())
+    """{topic: (times [ns] int64 array, structured array of the decoded messages)}; LogError, naming
+    the file, for a topic dataflow cannot decode or a corrupt chunk."""
+    s = log_summary(path)
+    types = {ch.topic: topic_type(path, ch.topic, s.schemas.get(ch.schema_id), ch.message_encoding)
              for ch in s.channels.values() if topics is None or ch.topic in topics}
     msgs = fast_messages(path, list(types))
-    times = {t: [m[0] for m in v] for t, v in msgs.items()}
     out = {}
     for topic, cls in types.items():
-        if not msgs.get(topic):
+        rows = msgs.get(topic)
+        if not rows:
             continue
-        buf = b"".join(m[3] for m in msgs[topic])
-        arr = np.frombuffer(buf, dtype=_dtype(cls)) if buf else np.zeros(0, dtype=_dtype(cls))
-        t = np.asarray(times[topic], dtype=np.int64)
+        arr = np.frombuffer(_rows_bytes(path, topic, cls, rows), dtype=_dtype(cls))
+        t = np.fromiter((m[0] for m in rows), dtype=np.int64, count=len(rows))
         order = np.argsort(t, kind="stable")     # read in file order (faster); sort by time here
         out[topic] = (t[order], arr[order])
     return out
+
+
+def _rows_bytes(path, topic: str, cls, rows: list) -> bytes:
+    """The messages' bytes end to end, each ``cls.size`` long: a message with trailing padding or
+    in an older form (another writer's, an older dataflow's) is brought to the canonical form."""
+    size = cls.size
+    if all(len(m[3]) == size for m in rows):
+        return b"".join(m[3] for m in rows)
+    out = []
+    for m in rows:
+        try:
+            out.append(cls.from_bytes(m[3]).to_bytes())
+        except ValueError as exc:
+            raise LogError(f"{path}: topic {topic!r}, message at t = {m[0] / 1e9:.9f} s: {exc}") from None
+    return b"".join(out)
 
 
 def parse_tolerances(items: list[str] | None) -> dict[str, float]:
