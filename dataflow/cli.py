@@ -153,8 +153,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_recover(args: argparse.Namespace) -> int:
     from .recover import recover
     r = recover(args.broken, args.out)
-    where = f"stopped at byte {r.stopped_at}: {r.reason}" if r.stopped_at is not None else r.reason
-    print(f"recovered {r.kept} messages on {r.channels} channel(s) into {args.out} ({where})")
+    print(f"{args.out}: {r.describe()}")
     return EXIT_OK
 
 
