@@ -75,9 +75,20 @@ def default_log_path(graph: Graph, cwd: pathlib.Path | None = None) -> pathlib.P
 
 
 def _versions() -> dict[str, str]:
-    out = {"dataflow": __version__, "python": platform.python_version()}
+    """Python's, dataflow's and the version of every package a run depends on: the installed
+    ``dataflow`` distribution's own requirements (extras left out), so the list follows
+    pyproject.toml; a fixed list where dataflow is not installed (a bare source tree)."""
+    import re
     from importlib import metadata
-    for pkg in ("eclipse-zenoh", "mcap", "numpy", "scipy", "pyyaml", "numba"):
+    try:
+        reqs = metadata.requires("dataflow") or []
+        names = [re.split(r"[\s;<>=!~\[(@]", r, maxsplit=1)[0] for r in reqs
+                 if "extra" not in r.partition(";")[2]]
+    except metadata.PackageNotFoundError:
+        names = ["eclipse-zenoh", "numpy", "scipy", "mcap", "pyyaml", "zstandard", "lz4", "numba",
+                 "matplotlib", "commonroad-vehicle-models"]
+    out = {"dataflow": __version__, "python": platform.python_version()}
+    for pkg in names:
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
