@@ -425,13 +425,13 @@ class _Walk:
         self._out_channel(cid)
 
     def _out_channel(self, cid: int) -> int | None:
+        w = self._writer()                   # first: it registers the summary's channels
         out = self.cid_out.get(cid)
         if out is not None or cid not in self.channels:
             return out
         sid, topic, enc, meta = self.channels[cid]
         if sid != 0 and sid not in self.schemas:
             return None
-        w = self._writer()
         if sid != 0 and sid not in self.sid_out:
             name, senc, sdata = self.schemas[sid]
             self.sid_out[sid] = w.register_schema(name, senc, sdata)

@@ -349,6 +349,9 @@ def test_recover_skips_a_damaged_chunk_and_keeps_every_later_one(chunky, tmp_pat
         assert (x.messages, x.first_ns, x.last_ns) == (len(lost), min(m[1] for m in lost), max(m[1] for m in lost))
         assert r.lost_messages == len(lost)
         assert f"{len(lost)} messages lost: bytes {at}..{x.end}: {len(lost)} messages, log time " in r.describe()
+    with open(out, "rb") as f:
+        assert sorted(ch.topic for ch in make_reader(f).get_summary().channels.values()) == [
+            "controller/u", "plant/y", "setpoint/r"]           # each channel once
     meta = log_info(out).metadata["dataflow.summary"]
     assert meta["status"] == "recovered" and json.loads(meta["lost"])[0]["start"] == at
     assert meta["source_status"] == "completed"
