@@ -25,7 +25,8 @@ from dataflow.graph import GraphError, load_graph, parse_graph
 from dataflow.log import LogError, fast_messages, iter_samples, log_info, read_topic
 from dataflow.mcap_writer import McapWriter
 from dataflow.recover import recover
-from dataflow.runtime import run_metadata, run_single
+from dataflow.runtime import run_metadata
+from dataflow.single import run_single
 from tests.kit import Num
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
