@@ -344,7 +344,8 @@ def worker_spec(graph: Any, proc: str, *, run_id: str, record_path: pathlib.Path
             "record_path": str(record_path) if record_path and RECORDER in names else None,
             "recorder_info": info if RECORDER in names else None,
             "start_timeout": start_timeout + 2.0, "tick_timeout": tick_timeout,
-            "cpus": list(graph.cpus.get(proc, ())), "host": "127.0.0.1"}
+            "cpus": list(graph.cpus.get(proc, ())), "host": "127.0.0.1",
+            "graph_host": graph.host_of(proc) if graph.hosts else None}
 
 
 def start_in_turn(children: Children, specs: dict[str, dict], *, sup_ep: str, mesh: bool,

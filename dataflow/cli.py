@@ -53,7 +53,7 @@ def _load(args: argparse.Namespace, extra_sets: list[str] | None = None):
         sets.append(f"clock.mode={args.mode}")
     if getattr(args, "speed", None) is not None:
         sets.append(f"clock.speed={args.speed}")
-    return load_graph(args.graph, sets + (extra_sets or []))
+    return load_graph(args.graph, sets + (extra_sets or []), host=getattr(args, "host", None))
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ Nothing runs and nothing is written before a graph validates.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fnmatch
 import importlib
@@ -20,7 +21,7 @@ import yaml
 
 from .component import POLICIES, Component, Input
 from .events import EVENTS, Event, EventSource, EventSpec, get_path
-from .params import ParamError, build_params, param_keys
+from .params import ParamError, build_params, files_unchecked, param_keys
 from .units import parse_duration
 
 __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
@@ -103,7 +104,8 @@ class RecordSpec:
     exclude: tuple[str, ...] = ()
     compression: str = "zstd"
     chunk_size: int = 1 << 20
-    chunk_duration: int | None = None    # [ns] of sim time a chunk spans at most (None: no bound)
+    chunk_duration: int | None = 1_000_000_000   # [ns] of sim time a chunk spans at most (None: no bound);
+    # so a killed recorder loses at most that much of the run (the chunk it was building)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -403,15 +405,16 @@ class _Ctx:
         return GraphError(self.file, line, _dotted(path), message)
 
 
-def load_graph(path: str | pathlib.Path, sets: list[str] | None = None) -> Graph:
-    """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides."""
+def load_graph(path: str | pathlib.Path, sets: list[str] | None = None, *, host: str | None = None) -> Graph:
+    """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides; with ``host``,
+    input files are checked only for the components that host runs."""
     p = pathlib.Path(path)
     text = read_text(p, "graph")
-    return parse_graph(text, file=str(path), base_dir=p.resolve().parent, sets=sets)
+    return parse_graph(text, file=str(path), base_dir=p.resolve().parent, sets=sets, host=host)
 
 
 def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | str | None = None,
-                sets: list[str] | None = None) -> Graph:
+                sets: list[str] | None = None, host: str | None = None) -> Graph:
     data, lines = parse_yaml(text, file)
     ctx = _Ctx(file, lines)
     if not isinstance(data, dict):
@@ -437,7 +440,8 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
     for cname, craw in comps_raw.items():
         if cname == EVENTS:
             raise ctx.err(("components", cname), "the name 'events' is reserved for the events: section's source")
-        specs[cname] = _component(cname, craw, clock, seed, base, ctx, record is not None)
+        with _files_here(data, craw, host):
+            specs[cname] = _component(cname, craw, clock, seed, base, ctx, record is not None)
     if data.get("events") is not None:
         _events(data["events"], specs, clock, seed, base, ctx)
     _check_edges(specs, ctx)
@@ -590,7 +594,7 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
     chunk = raw.get("chunk_size", 1 << 20)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1024:
         raise ctx.err(("record", "chunk_size"), f"expected an integer >= 1024 (bytes), got {chunk!r}")
-    dur = raw.get("chunk_duration")
+    dur = raw.get("chunk_duration", "1s")     # null: only chunk_size bounds a chunk
     if dur is not None:
         try:
             dur = parse_duration(dur)
@@ -651,6 +655,15 @@ def derive_seed(seed: int, name: str) -> int:
     import hashlib
     h = hashlib.sha256(f"{seed}:{name}".encode()).digest()
     return int.from_bytes(h[:8], "little") >> 1
+
+
+def _files_here(data: dict, raw: Any, host: str | None):
+    """Check a component's input files unless ``host`` is given and another host runs it."""
+    hosts = data.get("hosts")
+    if host is None or not isinstance(hosts, dict) or not hosts or not isinstance(raw, dict):
+        return contextlib.nullcontext()
+    runs_on = raw.get("host") or data.get("clock_host") or next(iter(hosts))
+    return contextlib.nullcontext() if runs_on == host else files_unchecked()
 
 
 def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.Path, ctx: _Ctx,

@@ -97,9 +97,24 @@ class McapWriter:
         self._write(_record(OP_HEADER, _str(profile) + _str(library)))
 
     def _write(self, b: bytes) -> None:
-        self.f.write(b)
+        self._put(b)
         self._crc = zlib.crc32(b, self._crc)
         self.pos += len(b)
+
+    def _put(self, b: bytes) -> None:
+        """All of ``b``: an unbuffered file may take part of it (a disk that fills up), and
+        says so by the count it returns rather than by an error."""
+        n = self.f.write(b)
+        if n is None or n == len(b):
+            return
+        view = memoryview(b)
+        while n < len(b):   # the next write raises (ENOSPC) when no byte fits
+            got = self.f.write(view[n:])
+            if not got:
+                import errno
+                import os
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            n += got
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         self._n_schemas += 1
@@ -205,7 +220,7 @@ class McapWriter:
                 return
             start = self.pos
             for r in recs:
-                self.f.write(r)
+                self._put(r)
                 scrc = zlib.crc32(r, scrc)
                 self.pos += len(r)
             groups.append((op_group, start, self.pos - start))
@@ -224,5 +239,5 @@ class McapWriter:
         put(-1, [_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, s, n)) for op, s, n in list(groups)])
         footer_head = _REC.pack(OP_FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(offset_start)
         scrc = zlib.crc32(footer_head, scrc)
-        self.f.write(footer_head + _U32.pack(scrc) + MAGIC)
+        self._put(footer_head + _U32.pack(scrc) + MAGIC)
         self.pos += len(footer_head) + 4 + len(MAGIC)

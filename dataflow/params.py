@@ -14,6 +14,8 @@ Two declarations refine a type (``typing.Annotated`` markers):
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
 import pathlib
@@ -21,7 +23,7 @@ import types
 import typing
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-__all__ = ["ParamError", "build_params", "NoParams", "params_to_dict", "InputFile", "MustExist",
+__all__ = ["ParamError", "build_params", "NoParams", "params_to_dict", "InputFile", "MustExist", "files_unchecked",
            "AllowNonFinite", "param_keys"]
 
 
@@ -127,8 +129,22 @@ def _resolve(p: pathlib.Path, base_dir: pathlib.Path | None) -> pathlib.Path:
     return p
 
 
+_CHECK_FILES = contextvars.ContextVar("dataflow_check_files", default=True)
+
+
+@contextlib.contextmanager
+def files_unchecked():
+    """Build params without checking that input files exist: for the components another host
+    of a distributed run hosts (the file is where its component runs)."""
+    token = _CHECK_FILES.set(False)
+    try:
+        yield
+    finally:
+        _CHECK_FILES.reset(token)
+
+
 def _check_input_file(p: pathlib.Path, key: str) -> None:
-    if p.is_file():
+    if p.is_file() or not _CHECK_FILES.get():
         return
     if p.is_dir():
         raise ParamError(key, f"a folder, not a file: {p}")

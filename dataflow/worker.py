@@ -62,7 +62,8 @@ class Worker:
         self.run_id = spec["run_id"]
         self.process = spec["process"]
         self.names: list[str] = spec["components"]
-        self.graph = parse_graph(spec["graph_text"], file=spec["graph_file"], base_dir=spec["base_dir"])
+        self.graph = parse_graph(spec["graph_text"], file=spec["graph_file"], base_dir=spec["base_dir"],
+                                 host=spec.get("graph_host"))
         clk = self.graph.clock
         self.n_ticks = clk.n_ticks
         self.realtime = clk.mode == "realtime"

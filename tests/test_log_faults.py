@@ -482,11 +482,11 @@ components:
 """
 
 
-@pytest.mark.parametrize("chunk_duration, kept", [("1s", 1400), ("250ms", 1550), (None, 0)])
+@pytest.mark.parametrize("chunk_duration, kept", [("1s", 1400), ("250ms", 1550), ("null", 0), (None, 1400)])
 def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_duration, kept):
     """Killed at t = 8 s (tick 1600), the recorder had written ticks 0..1599; it loses the chunk
-    it was building: [7, 8) s with 1 s chunks, [7.75, 8) s with 250 ms ones; and with only the
-    1 MiB bound, all of it (1600 samples of 43 bytes are 69 KB)."""
+    it was building: [7, 8) s with 1 s chunks (the default), [7.75, 8) s with 250 ms ones; and
+    with only the 1 MiB bound (null), all of it (1600 samples of 43 bytes are 69 KB)."""
     g = tmp_path / "killed.yaml"
     g.write_text(KILLED.format(extra=f", chunk_duration: {chunk_duration}" if chunk_duration else ""))
     log, out = tmp_path / "k.mcap", tmp_path / "rec.mcap"
@@ -497,7 +497,8 @@ def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_durati
     assert r.lost == []                          # the chunks written are whole
     seqs = [m[3] for m in _messages(out) if m[0] == "src/out"]
     assert seqs == list(range(kept))             # a prefix: every sample before t = kept * 5 ms
-    bound = 1600 if chunk_duration is None else load_graph(g).record.chunk_duration // 5_000_000
+    dur = load_graph(g).record.chunk_duration
+    bound = 1600 if dur is None else dur // 5_000_000
     assert 1600 - kept <= bound
 
 

@@ -223,3 +223,23 @@ def test_the_cli_refuses_hostile_yaml_with_one_line_and_status_2(tmp_path, capsy
                        ("deep.yaml", "[" * 5000 + "]" * 5000)]:
         code, err = _validate(capsys, [str(_write(tmp_path / name, data))])
         assert code == 2 and len(err.splitlines()) == 1 and err.startswith(f"error: {tmp_path / name}:"), err
+
+
+def test_a_host_checks_the_input_files_of_its_own_components_only(tmp_path):
+    """In a distributed run a file is where its component runs: the host that does not run the
+    reference does not ask for its recorded drive; the host that does still refuses a missing one."""
+    text = f"""\
+name: twohost
+clock: {{period: 5ms, duration: 1s}}
+hosts: {{sim: {{}}, ctl: {{}}}}
+clock_host: sim
+components:
+  reference: {{type: components.reference:RecordedReference, params: {{source: nowhere.mcap}}, host: ctl}}
+"""
+    g = tmp_path / "g.yaml"
+    g.write_text(text)
+    assert load_graph(g, host="sim").components["reference"].params.source == tmp_path / "nowhere.mcap"
+    with pytest.raises(GraphError, match=r"g.yaml:6: components.reference.params.source: no such file: "):
+        load_graph(g, host="ctl")
+    with pytest.raises(GraphError, match="no such file"):
+        load_graph(g)
