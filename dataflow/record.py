@@ -52,6 +52,7 @@ class Recorder(Component):
         self.writer = None
         self._file = None
         self.written = 0
+        self.overruns_logged = 0
         self._channels: dict[str, int] = {}
         self._summary_written = False
         self._pending: dict[str, Any] | None = None
@@ -114,6 +115,7 @@ class Recorder(Component):
                 m = Overrun(tick=int(data["tick"]), late_ns=int(data["late_ns"]))
                 t = int(data["t"])
                 self.writer.add_message(cid, t, m._raw, t, int(data.get("seq", 0)))
+                self.overruns_logged += 1
         elif kind == "summary":
             self._write_summary(data)
 

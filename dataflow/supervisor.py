@@ -377,6 +377,8 @@ class MultiRun:
                 self.check()
                 low = min(self.progress.values())
                 if low >= n - 1:
+                    self._overruns(low)     # the last ticks' too
+                    self.prog.update(n, clock.overruns.count)
                     return
                 now_ns = monotonic_ns()
                 if low != last_seen or clock.paused:

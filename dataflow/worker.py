@@ -433,23 +433,38 @@ class Worker:
                 sys.stderr.write(f"component {stuck.name!r} is not torn down: its {self.ex.phase} "
                                  "did not return\n")
             errors = teardown_components([n for n in self.set_up if n is not stuck])
-            for e in errors:
-                sys.stderr.write(e + "\n")
-            if errors:
-                self.exit_code = EXIT_FAILED
-            self._report_torndown(errors)
-            if self.recorder is not None and self.recorder in self.set_up and self.recorder is not stuck:
-                self.final.wait(FINAL_WAIT_S)
-                summary = (self.final_summary or self.stop_summary
-                           or {"status": "failed" if self.failed else "aborted", "error": self.failed})
-                err = close_recorder(self.recorder, summary)
-                if err:
-                    sys.stderr.write(err + "\n")
-                    self.exit_code = EXIT_FAILED
-                self.say("closed " + json.dumps({"error": err}))
         finally:
             if locked:
                 self.lock.release()
+        for e in errors:
+            sys.stderr.write(e + "\n")
+        if errors:
+            self.exit_code = EXIT_FAILED
+        self._report_torndown(errors)
+        if self.recorder is not None and self.recorder in self.set_up and self.recorder is not stuck:
+            self._close_log(locked)
+
+    def _close_log(self, lock: bool) -> None:
+        """Wait for the final summary (and the overruns it counts: they come over zenoh, the
+        summary on the pipe), write it, finish the file."""
+        self.final.wait(FINAL_WAIT_S)
+        summary = (self.final_summary or self.stop_summary
+                   or {"status": "failed" if self.failed else "aborted", "error": self.failed})
+        rec = self.recorder.comp
+        want, deadline = int(summary.get("overruns") or 0), monotonic_ns() + 1_000_000_000
+        while getattr(rec, "overruns_logged", want) < want and monotonic_ns() < deadline:
+            self.quiet.wait(0.005)
+        if lock and not self.lock.acquire(timeout=1.0):
+            lock = False
+        try:
+            err = close_recorder(self.recorder, summary)
+        finally:
+            if lock:
+                self.lock.release()
+        if err:
+            sys.stderr.write(err + "\n")
+            self.exit_code = EXIT_FAILED
+        self.say("closed " + json.dumps({"error": err}))
 
     def _report_torndown(self, errors: list[str]) -> None:
         report = json.dumps({"process": self.process, "errors": errors, "progress": self.ex.progress})
