@@ -18,7 +18,7 @@ from collections import deque
 from typing import Any, Callable
 
 from .component import Component, Inputs
-from .message import Message
+from .message import Message, same_schema
 from .sample import Sample
 
 __all__ = ["Node", "InBuffer", "OutPort", "Executor", "StepError", "Watchdog", "describe_exception"]
@@ -203,7 +203,7 @@ class Node:
                     t, msg = int(v.t), v.value
                 else:
                     t, msg = now, v
-                if type(msg) is not out.type and not _same_schema(type(msg), out.type):
+                if type(msg) is not out.type and not same_schema(type(msg), out.type):
                     raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
                                     f"got {type(msg).__name__}")
                 s = Sample(t, out.seq, msg)
@@ -220,8 +220,6 @@ def describe_exception(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _same_schema(a: type, b: type) -> bool:
-    return (getattr(a, "schema_name", None), getattr(a, "schema_text", None)) == (b.schema_name, b.schema_text)
 
 
 def _match(syncs: list[InBuffer]) -> dict[str, Sample] | None:

@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from .component import POLICIES, Component, Input
+from .message import same_schema
 from .events import EVENTS, Event, EventSource, EventSpec, get_path
 from .params import ParamError, build_params, files_unchecked, param_keys
 from .units import parse_duration
@@ -888,7 +889,7 @@ def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
             want = c.input_ports[e.port].type
             # the same schema is the same type (a replay's player builds its port types from the
             # log's schemas, possibly before the component's module is imported)
-            if want is not None and (out.type.schema_name, out.type.schema_text) != (want.schema_name, want.schema_text):
+            if want is not None and not same_schema(out.type, want):
                 raise ctx.err(ipath, f"type mismatch: {e.topic} carries {out.type.schema_name}, "
                               f"{c.name}.{e.port} expects {want.schema_name}")
 

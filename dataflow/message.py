@@ -15,6 +15,18 @@ a single-process one.
 The wire layout is XCDR1 little-endian (the 4-byte encapsulation header ``00 01 00 00`` followed
 by the fields, each aligned to its size), and the schema is the matching ``ros2msg`` text.  That
 is what ROS 2 and Foxglove read from an MCAP file, so a recorded log opens in Foxglove as is.
+The comment on a field's line (its unit and meaning: ``torque: float = 0.0  # [N.m] total
+wheel torque``) goes into the schema text too (``float64 torque  # [N.m] total wheel torque``), so
+a log says what its numbers mean; two schemas with the same fields are the same type whatever
+their comments (:attr:`Message.schema_fields`).
+
+Per-step speed (one copy of every law means components read attributes and build messages with
+keyword arguments, so those are the fast path): each type gets a generated keyword-only
+``__init__`` that packs its arguments with one ``struct`` call; a field read decodes the whole
+message once (one ``struct`` call) and then indexes the decoded tuple.  All-float64 types (wide
+state vectors) also convert from and to a numpy array in field order (:meth:`Message.from_array`,
+:meth:`Message.to_array`), for components whose math works on vectors.
+
 A type with no field is written as ROS 2 writes one: the header and one zero byte (the
 ``structure_needs_at_least_one_member`` of ROS 2's IDL).  The schema name is
 ``pkg/msg/ClassName`` with ``pkg`` the top-level module made a valid ROS 2 package name
@@ -32,7 +44,8 @@ import re
 import struct
 from typing import Any, ClassVar
 
-__all__ = ["Message", "SchemaError", "message_type_by_name", "message_type_from_schema", "package_name"]
+__all__ = ["Message", "SchemaError", "message_type_from_schema", "message_types", "package_name",
+           "same_schema"]
 
 _CDR_HEADER = b"\x00\x01\x00\x00"
 _CDR_LE = b"\x00\x01"          # the encapsulation kind: plain CDR, little-endian
@@ -68,9 +81,16 @@ def package_name(module: str) -> str:
     return s or "dataflow"
 
 
-def message_type_by_name(name: str) -> type["Message"] | None:
-    """The message class registered under a schema name (``pkg/msg/Name``), if imported."""
-    return _REGISTRY.get(name)
+def message_types() -> list[type["Message"]]:
+    """Every message type defined so far (imported modules), by schema name."""
+    return [_REGISTRY[k] for k in sorted(_REGISTRY)]
+
+
+def same_schema(a: type, b: type) -> bool:
+    """The same message type: the same schema name and fields (comments aside), as a type built
+    from a log's schema and the component's own class are."""
+    return (getattr(a, "schema_name", None), getattr(a, "schema_fields", None)) == \
+           (getattr(b, "schema_name", None), getattr(b, "schema_fields", None))
 
 
 class Message:
@@ -82,7 +102,9 @@ class Message:
     field_types: ClassVar[tuple[str, ...]] = ()  # ros2msg type names, one per field
     defaults: ClassVar[dict[str, Any]] = {}
     schema_name: ClassVar[str] = ""
-    schema_text: ClassVar[str] = ""
+    schema_text: ClassVar[str] = ""       # ros2msg, with each field's comment
+    schema_fields: ClassVar[str] = ""     # ros2msg without comments: what makes two types the same
+    comments: ClassVar[dict[str, str]] = {}   # field -> the comment on its line (unit, meaning)
     size: ClassVar[int] = 4
     _struct: ClassVar[struct.Struct]
     _index: ClassVar[dict[str, int]]
@@ -127,30 +149,24 @@ class Message:
         cls._struct = struct.Struct(fmt)
         cls.size = 4 + cls._struct.size
         cls._index = {n: i for i, n in enumerate(names)}
+        cls._all_float = bool(names) and all(t == "float64" for t in types)
         pkg = package_name(cls.__module__)
         cls.schema_name = cls.__dict__.get("_schema_name") or f"{pkg}/msg/{cls.__name__}"
-        cls.schema_text = "".join(f"{t} {n}\n" for t, n in zip(types, names))
+        cls.comments = cls.__dict__.get("_comments") or _field_comments(cls, names)
+        cls.schema_fields = "".join(f"{t} {n}\n" for t, n in zip(types, names))
+        cls.schema_text = "".join(f"{t} {n}" + (f"  # {cls.comments[n]}" if n in cls.comments else "") + "\n"
+                                  for t, n in zip(types, names))
         for i, n in enumerate(names):
-            setattr(cls, n, property(_getter(i), doc=f"{n} ({types[i]})"))
+            doc = f"{n} ({types[i]})" + (f": {cls.comments[n]}" if n in cls.comments else "")
+            setattr(cls, n, property(_getter(i), doc=doc))
+        cls.__init__ = _make_init(cls)
         other = _REGISTRY.get(cls.schema_name)
-        if other is not None and other.schema_text != cls.schema_text:
+        if other is not None and other.schema_fields != cls.schema_fields:
             raise TypeError(f"message type {cls.schema_name} is defined twice with different fields")
         _REGISTRY[cls.schema_name] = cls
 
-    def __init__(self, **values: Any) -> None:
-        cls = type(self)
-        try:
-            vals = [values.pop(n) if n in values else cls.defaults[n] for n in cls.fields]
-        except KeyError as exc:
-            raise TypeError(f"{cls.__name__}: missing field {exc.args[0]!r}") from None
-        if values:
-            raise TypeError(f"{cls.__name__}: unknown field(s) {', '.join(sorted(values))}")
-        try:
-            self._raw = _CDR_HEADER + cls._struct.pack(*vals)
-        except struct.error as exc:
-            bad = _first_bad_field(cls, vals)
-            raise TypeError(f"{cls.__name__}.{bad}: {exc}") from None
-        self._vals = None
+    def __init__(self, **values: Any) -> None:   # replaced per type by _make_init
+        raise TypeError("Message is a base class: define a type with fields")
 
     # -- codec ------------------------------------------------------------------------------
     def to_bytes(self) -> bytes:
@@ -181,6 +197,40 @@ class Message:
             return _CDR_HEADER + b"\x00"
         raise ValueError(f"{cls.schema_name}: expected {size} bytes with a CDR header, got {n}")
 
+    @classmethod
+    def from_values(cls, values: Any) -> "Message":
+        """The message whose fields, in :attr:`fields` order, are ``values`` (a sequence)."""
+        try:
+            raw = _CDR_HEADER + cls._struct.pack(*values)
+        except struct.error as exc:
+            raise TypeError(f"{cls.__name__}.{_first_bad_field(cls, list(values))}: {exc}") from None
+        self = cls.__new__(cls)
+        self._raw = raw
+        self._vals = None
+        return self
+
+    @classmethod
+    def from_array(cls, array: Any) -> "Message":
+        """An all-float64 type from a numpy array of its fields in :attr:`fields` order: one
+        copy of the array's bytes (the fast path for wide state vectors)."""
+        import numpy as np
+        a = np.asarray(array, dtype="<f8")
+        if not cls._all_float or a.shape != (len(cls.fields),):
+            raise TypeError(f"{cls.__name__}.from_array: expected {len(cls.fields)} float64 values "
+                            f"(all-float64 types only), got shape {a.shape}")
+        self = cls.__new__(cls)
+        self._raw = _CDR_HEADER + a.tobytes()
+        self._vals = None
+        return self
+
+    def to_array(self) -> Any:
+        """The fields of an all-float64 message as a read-only numpy array, in :attr:`fields`
+        order (a view of its bytes: no copy)."""
+        import numpy as np
+        if not type(self)._all_float:
+            raise TypeError(f"{type(self).__name__}.to_array: all-float64 types only")
+        return np.frombuffer(self._raw, dtype="<f8", offset=4)
+
     def values(self) -> tuple:
         v = self._vals
         if v is None:
@@ -194,12 +244,6 @@ class Message:
         d = self.to_dict()
         d.update(changes)
         return type(self)(**d)
-
-    @classmethod
-    def json_schema(cls) -> dict[str, Any]:
-        props = {n: {"type": {"float64": "number", "int64": "integer", "bool": "boolean"}[t]}
-                 for n, t in zip(cls.fields, cls.field_types)}
-        return {"title": cls.schema_name, "type": "object", "properties": props}
 
     def __eq__(self, other: object) -> bool:
         return type(other) is type(self) and other._raw == self._raw  # type: ignore[attr-defined]
@@ -216,24 +260,30 @@ class Message:
 
 
 _ROS_TO_PY = {"float64": "float", "int64": "int", "bool": "bool"}
+_PY_TO_ROS = {v: k for k, v in _ROS_TO_PY.items()}
 
 
 def message_type_from_schema(name: str, text: str) -> type[Message]:
     """The message class for a ``ros2msg`` schema from a log: the registered one when its fields
     match, else a class built from the schema text (so a log decodes without its components)."""
     known = _REGISTRY.get(name)
-    if known is not None and known.schema_text == text:
-        return known
     ann: dict[str, str] = {}
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
+    comments: dict[str, str] = {}
+    for raw in text.splitlines():
+        line, _, comment = raw.partition("#")
+        line = line.strip()
         if not line:
             continue
         parts = line.split()
         if len(parts) != 2 or parts[0] not in _ROS_TO_PY:
             raise SchemaError(name, f"unsupported line {line!r}")
         ann[parts[1]] = _ROS_TO_PY[parts[0]]
-    ns = {"__annotations__": ann, "_schema_name": name, "__module__": name.split("/")[0]}
+        if comment.strip():
+            comments[parts[1]] = comment.strip()
+    fields = "".join(f"{t} {n}\n" for n, t in ((n, _PY_TO_ROS[p]) for n, p in ann.items()))
+    if known is not None and known.schema_fields == fields:
+        return known
+    ns = {"__annotations__": ann, "_schema_name": name, "_comments": comments, "__module__": name.split("/")[0]}
     if known is not None:  # same name, other fields: do not overwrite the registered class
         saved = _REGISTRY.pop(name)
         try:
@@ -260,3 +310,52 @@ def _first_bad_field(cls: type[Message], vals: list[Any]) -> str:
         except struct.error:
             return f"{name}={v!r}"
     return "?"
+
+
+def _make_init(cls: type[Message]):
+    """``__init__(self, *, a=default, b=default, ...)`` for ``cls``: its fields as keyword-only
+    arguments, packed with one struct call (a missing field without a default is a TypeError)."""
+    names = cls.fields
+    args = ", ".join(f"{n}=_d[{n!r}]" if n in cls.defaults else n for n in names)
+    src = (f"def __init__(self{', *, ' + args if names else ''}):\n"
+           f"    try:\n"
+           f"        self._raw = _h + _pack({', '.join(names)})\n"
+           f"    except _error as exc:\n"
+           f"        raise TypeError(f'{{_cls.__name__}}.{{_bad(_cls, [{', '.join(names)}])}}: {{exc}}') from None\n"
+           f"    self._vals = None\n")
+    env = {"_d": dict(cls.defaults), "_h": _CDR_HEADER, "_pack": cls._struct.pack, "_error": struct.error,
+           "_cls": cls, "_bad": _first_bad_field}
+    exec(compile(src, f"<{cls.__name__}.__init__>", "exec"), env)
+    init = env["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__doc__ = f"{cls.__name__}({', '.join(names)}): every field by keyword."
+    return init
+
+
+_FIELD_LINE = re.compile(r"^\s+([A-Za-z]\w*)\s*:\s*(?:float|int|bool)\b[^#]*#\s?(.*?)\s*$")
+
+
+def _field_comments(cls: type, names: list[str]) -> dict[str, str]:
+    """The comment on each field's line of the class source (its unit and meaning), if the
+    source is at hand (the class's block: from its ``class`` line to the next line indented as
+    little)."""
+    import linecache
+    import sys
+    mod = sys.modules.get(cls.__module__)
+    file = getattr(mod, "__file__", None)
+    lines = linecache.getlines(file) if file else []
+    head = re.compile(rf"^(\s*)class\s+{re.escape(cls.__name__)}\b")
+    out: dict[str, str] = {}
+    for i, line in enumerate(lines):
+        m = head.match(line)
+        if not m:
+            continue
+        indent = len(m.group(1))
+        for body in lines[i + 1:]:
+            if body.strip() and len(body) - len(body.lstrip()) <= indent:
+                break
+            f = _FIELD_LINE.match(body)
+            if f and f.group(1) in names and f.group(2):
+                out.setdefault(f.group(1), f.group(2))
+        break
+    return out

@@ -5,7 +5,7 @@ import struct
 import pytest
 
 from dataflow import Message
-from dataflow.message import message_type_from_schema, package_name
+from dataflow.message import message_type_from_schema, message_types, package_name, same_schema
 
 
 class Mixed(Message):
@@ -38,15 +38,61 @@ def test_roundtrip_is_bit_exact_and_equal():
 
 
 def test_schema_text_is_ros2msg():
-    assert Mixed.schema_text == "bool flag\nfloat64 x\nint64 n\n"
+    assert Mixed.schema_text == Mixed.schema_fields == "bool flag\nfloat64 x\nint64 n\n"
     assert Mixed.schema_name.endswith("/msg/Mixed")
 
 
+class Annotated(Message):
+    """A type whose fields carry their units."""
+
+    speed: float = 0.0     # [m/s] along the path
+    n: int = 0             # [-] laps
+    ok: bool = True
+    # a comment line of its own is not a field's
+
+
+def test_the_comment_on_a_field_line_goes_into_the_schema_and_the_type_stays_the_same():
+    assert Annotated.schema_text == ("float64 speed  # [m/s] along the path\nint64 n  # [-] laps\nbool ok\n")
+    assert Annotated.schema_fields == "float64 speed\nint64 n\nbool ok\n"
+    assert Annotated.comments == {"speed": "[m/s] along the path", "n": "[-] laps"}
+    # a log written before the units were in the schema decodes into the same class
+    assert message_type_from_schema(Annotated.schema_name, Annotated.schema_fields) is Annotated
+    assert message_type_from_schema(Annotated.schema_name, Annotated.schema_text) is Annotated
+    other = message_type_from_schema("elsewhere/msg/Annotated", Annotated.schema_text)
+    assert other.comments == Annotated.comments and other.schema_text == Annotated.schema_text
+    assert same_schema(other, message_type_from_schema("elsewhere/msg/Annotated", Annotated.schema_fields))
+    assert not same_schema(other, Annotated)        # another name
+    assert Annotated in message_types()
+
+
+class Vec3(Message):
+    a: float = 0.0
+    b: float = 0.0
+    c: float = 0.0
+
+
+def test_an_all_float_type_converts_from_and_to_an_array_in_field_order():
+    import numpy as np
+    m = Vec3.from_array(np.array([1.0, -2.5, 3.0]))
+    assert m == Vec3(a=1.0, b=-2.5, c=3.0)
+    v = m.to_array()
+    assert v.tolist() == [1.0, -2.5, 3.0] and not v.flags.writeable
+    assert Vec3.from_values((1.0, -2.5, 3.0)) == m
+    with pytest.raises(TypeError, match=r"Vec3.from_array: expected 3 float64 values .*got shape \(2,\)"):
+        Vec3.from_array([1.0, 2.0])
+    with pytest.raises(TypeError, match="all-float64 types only"):
+        Mixed().to_array()
+    with pytest.raises(TypeError, match=r"Mixed.n=1.5"):
+        Mixed.from_values((True, 1.0, 1.5))
+
+
 def test_errors_name_the_field():
-    with pytest.raises(TypeError, match="missing field 'a'"):
+    with pytest.raises(TypeError, match=r"^Pair.__init__\(\) missing 1 required keyword-only argument: 'a'$"):
         Pair()
-    with pytest.raises(TypeError, match=r"unknown field\(s\) c"):
+    with pytest.raises(TypeError, match=r"^Pair.__init__\(\) got an unexpected keyword argument 'c'$"):
         Pair(a=1.0, c=2)
+    with pytest.raises(TypeError, match=r"takes 1 positional argument but 2 were given"):
+        Pair(1.0)
     with pytest.raises(TypeError, match=r"Mixed.n=1.5"):
         Mixed(n=1.5)
     with pytest.raises(TypeError, match=r"Mixed.x='a'"):
