@@ -18,21 +18,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from dataflow import Component, Input, InputFile, Message, Output
+from dataflow import Component, Input, InputFile, Output
 
-from .msgs import VehicleState
+from .msgs import SpeedLimit, VehicleState
 
-__all__ = ["SpeedLimit", "Beacons"]
-
-
-class SpeedLimit(Message):
-    """What a road-side beacon broadcasts."""
-
-    beacon: int = 0        # index in the track file's beacons: list
-    limit: float = 0.0     # [m/s] the speed limit
-    start: float = 0.0     # [m] the zone it applies to: arc lengths along the track
-    end: float = 0.0       # [m]
-    distance: float = 0.0  # [m] from the vehicle to the beacon when heard
+__all__ = ["Beacons"]
 
 
 class Beacons(Component):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from math import atan2, cos, sin
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -149,8 +150,9 @@ class PID:
 
 # ----------------------------------------------------------------------------- path errors
 
-@dataclass(frozen=True)
-class PathErrors:
+class PathErrors(NamedTuple):
+    """Errors of the vehicle against the desired point (see :func:`path_errors`)."""
+
     e_y: float  # [m] lateral deviation in the path frame, positive left of the path
     de_y: float  # [m/s] its time derivative (kinematic, from measured velocities)
     e_long: float  # [m] along-path deviation (ahead positive)
@@ -158,41 +160,73 @@ class PathErrors:
     e_course: float  # [rad] course - psi_d
 
 
-def path_errors_tuple(x: float, y: float, yaw: float, vx: float, vy: float,
-                      x_d: float, y_d: float, psi_d: float, dpsi_d: float
-                      ) -> tuple[float, float, float, float, float]:
-    """:func:`path_errors` as a plain tuple (e_y, de_y, e_long, e_psi, e_course): the
-    controllers' per-step form (no dataclass to build)."""
-    s, c = sin(psi_d), cos(psi_d)
-    dx, dy = x - x_d, y - y_d
-    e_long = c * dx + s * dy
-    cy, sy = cos(yaw), sin(yaw)
-    # course = yaw + beta; both angles wrapped to [-pi, pi) as wrap_angle does
-    course = yaw + atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw
-    return (-s * dx + c * dy,
-            -s * (vx * cy - vy * sy) + c * (vx * sy + vy * cy) - dpsi_d * e_long,
-            e_long,
-            (yaw - psi_d + _PI) % _TWO_PI - _PI,
-            (course - psi_d + _PI) % _TWO_PI - _PI)
+_new_errors = tuple.__new__
+
+
+def lateral_error(x: float, y: float, x_d: float, y_d: float, psi_d: float) -> float:
+    """e_y = -sin(psi_d) (X - X_d) + cos(psi_d) (Y - Y_d) [m] (control-notes, "Reference
+    trajectory"): the estimator's z2 and the controllers' e_y are this one number."""
+    return -sin(psi_d) * (x - x_d) + cos(psi_d) * (y - y_d)
 
 
 def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
                 x_d: float, y_d: float, psi_d: float, dpsi_d: float) -> PathErrors:
     """Errors of the vehicle (X, Y, yaw, body velocities vx, vy) against the desired point.
 
-    e_y = -sin(psi_d) (X - X_d) + cos(psi_d) (Y - Y_d)   (control-notes, "Reference trajectory").
-    de_y = -sin(psi_d) Xdot + cos(psi_d) Ydot - dpsi_d e_long: the desired point moves along
-    psi_d, so its own velocity drops out; Xdot, Ydot from body velocities rotated by the yaw.
+    e_y: :func:`lateral_error`.  de_y = -sin(psi_d) Xdot + cos(psi_d) Ydot - dpsi_d e_long: the
+    desired point moves along psi_d, so its own velocity drops out; Xdot, Ydot from body
+    velocities rotated by the yaw.  Angles wrapped to [-pi, pi) as :func:`wrap_angle` does.
     """
-    return PathErrors(*path_errors_tuple(x, y, yaw, vx, vy, x_d, y_d, psi_d, dpsi_d))
+    s, c = sin(psi_d), cos(psi_d)
+    dx, dy = x - x_d, y - y_d
+    e_long = c * dx + s * dy
+    cy, sy = cos(yaw), sin(yaw)
+    course = yaw + atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw   # yaw + beta
+    return _new_errors(PathErrors, (
+        lateral_error(x, y, x_d, y_d, psi_d),
+        -s * (vx * cy - vy * sy) + c * (vx * sy + vy * cy) - dpsi_d * e_long,
+        e_long,
+        (yaw - psi_d + _PI) % _TWO_PI - _PI,
+        (course - psi_d + _PI) % _TWO_PI - _PI))
 
 
 def errors_of(state, ref) -> PathErrors:
     """:func:`path_errors` of a ``VehicleState``-like state (x, y, yaw, vx, vy) against a
-    ``Reference``-like desired point (x, y, psi, dpsi).  The estimator and the controllers both use
-    this, so z2 = e_y is the same number in both."""
+    ``Reference``-like desired point (x, y, psi, dpsi)."""
     return path_errors(state.x, state.y, state.yaw, state.vx, state.vy,
                        ref.x, ref.y, ref.psi, ref.dpsi)
+
+
+# ----------------------------------------------------------------------------- command limits
+
+class CommandLimiter:
+    """Range, then rate limits of a (torque [kN.m], steer [deg]) command, from the previous one.
+
+    The first command is only range limited; a rate of ``None`` is no rate limit.  With the
+    plant's own limits equal, the command is what the plant applies, so the F estimator, which
+    reads the command, sees the applied input."""
+
+    def __init__(self, torque_min: float, torque_max: float, steer_max: float,
+                 torque_step: float | None, steer_step: float | None):
+        self.bounds = (torque_min, torque_max, -steer_max, steer_max)
+        self.torque_step, self.steer_step = torque_step, steer_step
+        self.reset()
+
+    def reset(self) -> None:
+        self.prev: tuple[float, float] | None = None
+
+    def limit(self, u1: float, u2: float) -> tuple[float, float]:
+        t_lo, t_hi, s_lo, s_hi = self.bounds
+        t = saturate(u1, t_lo, t_hi)
+        s = saturate(u2, s_lo, s_hi)
+        prev = self.prev
+        if prev is not None:
+            if self.torque_step is not None:
+                t = saturate(t, prev[0] - self.torque_step, prev[0] + self.torque_step)
+            if self.steer_step is not None:
+                s = saturate(s, prev[1] - self.steer_step, prev[1] + self.steer_step)
+        self.prev = (t, s)
+        return t, s
 
 
 # ----------------------------------------------------------------------------- flatness
@@ -400,6 +434,18 @@ def flatness_law(k: tuple, vx: float, vy: float, r: float,
     phi0, phi1, d00, d01, d10, d11 = _phi_delta_scalars(vx, vy, r, m, lf, lr, iz, cf, cr, a)
     xi, delta = solve2(d00, d01, d10, d11, v1 - phi0, v2 - phi1)
     return mrw * (xi + cf * delta * delta / m), delta, z2
+
+
+def flatness_position_loop(z2_ref: float, dz2_ref: float, vx: float, e_y: float, de_y: float,
+                           kp: float, kd: float, mlf: float, lr: float, iz: float, a: float
+                           ) -> tuple[float, float]:
+    """The outer lateral-position loop of the flatness controller (not in the paper): the z2
+    reference corrected so that dde_y = -kp e_y - kd de_y.  With the yaw-rate correction
+    dr = -(kp e_y + kd de_y) / V_x and the steady bicycle turn's ratio
+    g(V) = m L_f (L_r - m L_f V^2 / A) - I_z (V_y / r, A = L C_r):
+    z2_ref + g dr and dz2_ref - g kp de_y / V_x (mlf = m L_f)."""
+    g = mlf * (lr - mlf * vx * vx / a) - iz
+    return z2_ref + -g * (kp * e_y + kd * de_y) / vx, dz2_ref + -g * kp * de_y / vx
 
 
 def flatness_control(vx: float, vy: float, r: float,

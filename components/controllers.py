@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from dataflow import Component, Input, Message, Output
+from dataflow import Component, Input, Output
 
 from .control import (
     MFC_LATERAL,
@@ -25,51 +25,23 @@ from .control import (
     PID_RETUNED_LATERAL,
     PID_RETUNED_LONGITUDINAL,
     BicycleParams,
+    CommandLimiter,
     FlatnessGains,
-    flatness_constants,
-    flatness_law,
-    path_errors_tuple,
     DEG_PER_RAD,
     NM_PER_KNM,
     RAD_PER_DEG,
+    errors_of,
+    flatness_constants,
+    flatness_law,
+    flatness_position_loop,
+    ip_control,
+    ipd_control,
 )
-from .estimator import FEstimate, field_reader, message_maker
-from .msgs import Command, VehicleState
-from .reference import Reference
+from .msgs import Command, FEstimate, Reference, Tracking, VehicleState
 
-__all__ = ["Tracking", "ModelFreeController", "PIDController", "FlatnessController",
+__all__ = ["ModelFreeController", "PIDController", "FlatnessController",
            "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral", "FlatVehicle",
            "FlatPoles", "FlatPosition", "Limits"]
-
-
-class Tracking(Message):
-    """Tracking errors and controller internals at one tick."""
-
-    e_y: float = 0.0  # [m] lateral deviation in the path frame (+ left of the path)
-    de_y: float = 0.0  # [m/s]
-    e_long: float = 0.0  # [m] along-path deviation (+ ahead)
-    e_psi: float = 0.0  # [rad] yaw - psi_d
-    e_course: float = 0.0  # [rad] course - psi_d
-    e_v: float = 0.0  # [m/s] V_x - V_x,d
-    e_z2: float = 0.0  # [kg.m^2/s] flatness: z2 - z2_ref (0 for the others)
-    u1: float = 0.0  # [kN.m] torque before saturation (flatness: also kN.m)
-    u2: float = 0.0  # [deg] road-wheel angle before saturation
-    f1: float = 0.0  # [m/s^2] F1 used (model-free only)
-    f2: float = 0.0  # [m/s^2] F2 used (model-free only)
-    saturated: bool = False
-
-
-_command = message_maker(Command)
-_tracking = message_maker(Tracking)
-# the fields the controllers read, unpacked from the messages' bytes in one go
-_read_state = field_reader(VehicleState, ("x", "y", "yaw", "vx", "vy", "yaw_rate"))
-_read_ref = field_reader(Reference, ("x", "y", "psi", "dpsi", "v", "dv_lead"))
-_read_ref_flat = field_reader(Reference, ("x", "y", "psi", "dpsi", "v", "dv_lead",
-                                          "vy", "dvy", "ddvy", "r", "dr", "ddr"))
-_X, _Y, _YAW, _VX, _VY, _YAWRATE = range(6)     # in _read_state's tuple
-_RX, _RY, _RPSI, _RDPSI, _RV, _RDVLEAD, _RVY, _RDVY, _RDDVY, _RR, _RDR, _RDDR = range(12)
-_FF = {n: i for i, n in enumerate(FEstimate.fields)}
-_FF1, _FF2, _FA1, _FA2, _FV1, _FV2 = (_FF[n] for n in ("f1", "f2", "alpha1", "alpha2", "valid1", "valid2"))
 
 
 # ----------------------------------------------------------------------------- param groups
@@ -124,59 +96,43 @@ class MFCLateral:
     kd: float = MFC_LATERAL["kd"]  # [1/s]
 
 
-def _check_alpha(name: str, got: float, want: float) -> None:
-    if not math.isclose(got, want, rel_tol=1e-12, abs_tol=0.0):
-        raise ValueError(f"F estimator runs with {name} = {got}, the controller with {want}: "
-                         "the estimator's alphas must be the controller's")
+def _check_alphas(fe: FEstimate, alpha1: float, alpha2: float) -> None:
+    """The estimator's alphas must be the controller's (else F is the wrong model's)."""
+    for name, got, want in (("alpha_long", fe.alpha1, alpha1), ("alpha_lat", fe.alpha2, alpha2)):
+        if got != want and not math.isclose(got, want, rel_tol=1e-12, abs_tol=0.0):
+            raise ValueError(f"F estimator runs with {name} = {got}, the controller with {want}: "
+                             "the estimator's alphas must be the controller's")
 
 
 class _Tracker(Component):
-    """Shared ports and helpers."""
+    """Shared ports, the command limits and the outputs of one step."""
 
     measured = Input(VehicleState, doc="observed vehicle state")
     desired = Input(Reference, doc="desired trajectory")
     command = Output(Command)
     tracking = Output(Tracking)
 
-    _prev_cmd: tuple[float, float] | None = None   # last (torque [kN.m], steer [deg]) sent
-
     def setup(self) -> None:
         """Constants derived from the params (so ``on_params``, which calls setup, re-derives them)."""
         lim = self.params.limits
         ts = self.period_ns * 1e-9
-        # range and rate limits in controller units; a rate of 0 is no limit (None)
-        self._lim = (lim.torque_min, lim.torque_max, -lim.steer_max, lim.steer_max,
-                     lim.torque_rate_max * ts if lim.torque_rate_max > 0 else None,
-                     lim.steer_rate_max * ts if lim.steer_rate_max > 0 else None)
+        self.limiter = CommandLimiter(lim.torque_min, lim.torque_max, lim.steer_max,   # a rate of 0: none
+                                      lim.torque_rate_max * ts if lim.torque_rate_max > 0 else None,
+                                      lim.steer_rate_max * ts if lim.steer_rate_max > 0 else None)
 
     def reset(self) -> None:
-        self._prev_cmd = None
+        self.limiter.reset()
 
-    def _limited(self, u1: float, u2: float) -> tuple[float, float]:
-        """Range, then rate limits (from the previous command) in controller units."""
-        t_lo, t_hi, s_lo, s_hi, rt, rs = self._lim
-        t = t_lo if u1 < t_lo else t_hi if u1 > t_hi else u1     # saturate(u1, t_lo, t_hi)
-        s = s_lo if u2 < s_lo else s_hi if u2 > s_hi else u2
-        prev = self._prev_cmd
-        if prev is not None:
-            if rt is not None:
-                lo, hi = prev[0] - rt, prev[0] + rt
-                t = lo if t < lo else hi if t > hi else t
-            if rs is not None:
-                lo, hi = prev[1] - rs, prev[1] + rs
-                s = lo if s < lo else hi if s > hi else s
-        self._prev_cmd = (t, s)
-        return t, s
-
-    def _out(self, u1: float, u2: float, err: tuple, e_v: float, e_z2: float = 0.0,
+    def _out(self, u1: float, u2: float, err, e_v: float, e_z2: float = 0.0,
              f1: float = 0.0, f2: float = 0.0) -> dict:
-        """The command (limited, in N.m and rad) and the tracking diagnostics of one step."""
-        t, s = self._limited(u1, u2)
-        e_y, de_y, e_long, e_psi, e_course = err
+        """The command (limited, in N.m and rad) and the tracking diagnostics of one step
+        (u1 [kN.m], u2 [deg] before the limits)."""
+        t, s = self.limiter.limit(u1, u2)
         return {
-            "command": _command(t * NM_PER_KNM, s * RAD_PER_DEG),
-            "tracking": _tracking(e_y, de_y, e_long, e_psi, e_course, e_v, e_z2, u1, u2, f1, f2,
-                                  t != u1 or s != u2),
+            "command": Command(torque=t * NM_PER_KNM, steer=s * RAD_PER_DEG),
+            "tracking": Tracking(e_y=err.e_y, de_y=err.de_y, e_long=err.e_long, e_psi=err.e_psi,
+                                 e_course=err.e_course, e_v=e_v, e_z2=e_z2, u1=u1, u2=u2, f1=f1, f2=f2,
+                                 saturated=t != u1 or s != u2),
         }
 
 
@@ -200,32 +156,22 @@ class ModelFreeController(_Tracker):
 
     f = Input(FEstimate, doc="F1, F2 from the algebraic estimator (no delay)")
 
-    def setup(self) -> None:
-        super().setup()
-        lo, la = self.params.longitudinal, self.params.lateral
-        self._gains = (lo.alpha, lo.kp, la.alpha, la.kp, la.kd)
-
     def step(self, now, inputs):
         ms, ds = inputs.measured, inputs.desired
         if ms is None or ds is None:
             return None
-        alpha1, kp1, alpha2, kp2, kd2 = self._gains
+        m, d = ms.value, ds.value
+        lo, la = self.params.longitudinal, self.params.lateral
         f1 = f2 = 0.0
-        fs = inputs.f
-        if fs is not None:
-            fe = fs.value.values()
-            if fe[_FA1] != alpha1:
-                _check_alpha("alpha_long", fe[_FA1], alpha1)
-            if fe[_FA2] != alpha2:
-                _check_alpha("alpha_lat", fe[_FA2], alpha2)
-            f1 = fe[_FF1] if fe[_FV1] else 0.0
-            f2 = fe[_FF2] if fe[_FV2] else 0.0
-        m, d = _read_state(ms.value), _read_ref(ds.value)
-        err = path_errors_tuple(m[_X], m[_Y], m[_YAW], m[_VX], m[_VY], d[_RX], d[_RY], d[_RPSI], d[_RDPSI])
-        e_v = m[_VX] - d[_RV]
-        # ip_control(f1, dv_lead, e_v, alpha1, kp1), ipd_control(f2, 0, e_y, de_y, alpha2, kp2, kd2)
-        u1 = -(f1 - d[_RDVLEAD] + kp1 * e_v) / alpha1
-        u2 = -(f2 - 0.0 + kp2 * err[0] + kd2 * err[1]) / alpha2
+        if inputs.f is not None:
+            fe = inputs.f.value
+            _check_alphas(fe, lo.alpha, la.alpha)
+            f1 = fe.f1 if fe.valid1 else 0.0
+            f2 = fe.f2 if fe.valid2 else 0.0
+        err = errors_of(m, d)
+        e_v = m.vx - d.v
+        u1 = ip_control(f1, d.dv_lead, e_v, lo.alpha, lo.kp)
+        u2 = ipd_control(f2, 0.0, err.e_y, err.de_y, la.alpha, la.kp, la.kd)
         return self._out(u1, u2, err, e_v, 0.0, f1, f2)
 
 
@@ -299,13 +245,11 @@ class PIDController(_Tracker):
         ms, ds = inputs.measured, inputs.desired
         if ms is None or ds is None:
             return None
-        m, d = _read_state(ms.value), _read_ref(ds.value)
-        err = path_errors_tuple(m[_X], m[_Y], m[_YAW], m[_VX], m[_VY], d[_RX], d[_RY], d[_RPSI], d[_RDPSI])
-        vx, v = m[_VX], d[_RV]
-        pid_v, pid_y = self.pid_v, self.pid_y
-        pid_v.step(v - vx)
-        pid_y.step(-err[0], -err[1] if self._kinematic else None)
-        return self._out(pid_v.u_unsat, pid_y.u_unsat, err, vx - v)
+        m, d = ms.value, ds.value
+        err = errors_of(m, d)
+        self.pid_v.step(d.v - m.vx)
+        self.pid_y.step(-err.e_y, -err.de_y if self._kinematic else None)
+        return self._out(self.pid_v.u_unsat, self.pid_y.u_unsat, err, m.vx - d.v)
 
 
 @dataclass(frozen=True)
@@ -399,10 +343,7 @@ class FlatnessController(_Tracker):
                                 r_wheel=v.r_wheel)
         self.gains = FlatnessGains.from_poles(p.poles.longitudinal, p.poles.lateral)
         self.ts = self.period_ns * 1e-9
-        bp, pos = self.bp, p.position
-        self._k = flatness_constants(self.gains, bp)
-        self._ff = (bp.m * bp.lf, bp.iz, bp.lr, bp.wheelbase * bp.cr, p.v_min,
-                    bool(pos.kp or pos.kd), pos.kp, pos.kd)
+        self._k = flatness_constants(self.gains, self.bp)
 
     def reset(self) -> None:
         super().reset()
@@ -413,27 +354,23 @@ class FlatnessController(_Tracker):
         ms, ds = inputs.measured, inputs.desired
         if ms is None or ds is None:
             return None
-        mlf, iz, lr, a, v_min, outer, kp, kd = self._ff
-        m, d = _read_state(ms.value), _read_ref_flat(ds.value)
-        vx_m = m[_VX]
-        vx = v_min if v_min > vx_m else vx_m     # max(vx_m, v_min)
-        err = path_errors_tuple(m[_X], m[_Y], m[_YAW], m[_VX], m[_VY], d[_RX], d[_RY], d[_RPSI], d[_RDPSI])
-        z2_ref = mlf * d[_RVY] - iz * d[_RR]
-        dz2_ref = mlf * d[_RDVY] - iz * d[_RDR]
-        ddz2_ref = mlf * d[_RDDVY] - iz * d[_RDDR]
-        if outer:
-            g = mlf * (lr - mlf * vx * vx / a) - iz
-            e_y, de_y = err[0], err[1]
-            z2_ref += -g * (kp * e_y + kd * de_y) / vx
-            dz2_ref += -g * kp * de_y / vx
-        v = d[_RV]
-        torque, delta, z2 = flatness_law(self._k, vx, m[_VY], m[_YAWRATE], v, d[_RDVLEAD], z2_ref,
+        m, d = ms.value, ds.value
+        p, bp = self.params, self.bp
+        vx = max(m.vx, p.v_min)       # the speed floor of the model's divisions
+        err = errors_of(m, d)
+        mlf = bp.m * bp.lf
+        z2_ref = mlf * d.vy - bp.iz * d.r             # the recorded drive's flat output and its rates
+        dz2_ref = mlf * d.dvy - bp.iz * d.dr
+        ddz2_ref = mlf * d.ddvy - bp.iz * d.ddr
+        if p.position.kp or p.position.kd:
+            z2_ref, dz2_ref = flatness_position_loop(z2_ref, dz2_ref, vx, err.e_y, err.de_y, p.position.kp,
+                                                     p.position.kd, mlf, bp.lr, bp.iz, bp.a)
+        torque, delta, z2 = flatness_law(self._k, vx, m.vy, m.yaw_rate, d.v, d.dv_lead, z2_ref,
                                          dz2_ref, ddz2_ref, self.int_e1, self.int_e2)
-        e1, e2 = vx_m - v, z2 - z2_ref
+        e1, e2 = m.vx - d.v, z2 - z2_ref
         u1, u2 = torque / NM_PER_KNM, delta * DEG_PER_RAD
-        t_lo, t_hi, _, s_hi, _, _ = self._lim
-        if t_lo <= u1 <= t_hi and abs(u2) <= s_hi:  # conditional integration (anti-windup)
-            ts = self.ts
-            self.int_e1 += ts * e1
-            self.int_e2 += ts * e2
+        lim = p.limits
+        if lim.torque_min <= u1 <= lim.torque_max and abs(u2) <= lim.steer_max:   # conditional integration
+            self.int_e1 += self.ts * e1
+            self.int_e2 += self.ts * e2
         return self._out(u1, u2, err, e1, e2)

@@ -10,13 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from dataflow import Component, Input, Output, Message
+from dataflow import Component, Input, Output
 
-
-class Scalar(Message):
-    """One number."""
-
-    value: float = 0.0
+from .msgs import Scalar
 
 
 def first_order_step(y: float, u: float, gain: float, tau: float, dt: float) -> float:

@@ -1,17 +1,26 @@
-"""Message types of the SIL platform's vehicle side: the actuator command and the vehicle state.
+"""Every message type of the components, with its fields' units (``dataflow types components.msgs``).
+
+- :class:`Command`: the actuator command (plant input);
+- :class:`VehicleState`: the plant's ground truth and the observer's measurement of it;
+- :class:`Reference`: the desired trajectory at one time;
+- :class:`FEstimate`: the algebraic estimates of F of the ultra-local models;
+- :class:`Tracking`: a controller's errors and internals at one tick;
+- :class:`SpeedLimit`: what a road-side beacon broadcasts;
+- :class:`Scalar`: one number (the demo loop).
 
 ``VehicleState`` is both the plant's ground truth (``components.vehicle:Vehicle10DoF``) and what
 pro-SiVIC's observer sensor publishes (``components.observer:Observer``, with optional noise,
 bias, dropouts and latency).  Frames (ISO 8855): x forward, y left, z up; angles positive
 counter-clockwise seen along the axis (yaw / steer to the left, roll with the left side up, pitch
-nose down).  Its fields are, in order, ``components.vehicle_model.OUTPUT_FIELDS``.
+nose down).  Its fields are, in order, the plants' output vector (``OUTPUT_FIELDS`` of the
+10-DoF model), so a plant builds it with ``VehicleState.from_array``.
 """
 
 from __future__ import annotations
 
 from dataflow import Message
 
-__all__ = ["Command", "VehicleState", "NOISE_GROUPS"]
+__all__ = ["Command", "VehicleState", "Reference", "FEstimate", "Tracking", "SpeedLimit", "Scalar"]
 
 
 class Command(Message):
@@ -76,13 +85,77 @@ class VehicleState(Message):
     mu: float = 0.0         # [-] road friction coefficient
 
 
-#: The observer's noise / bias groups: which VehicleState fields each one applies to.  Forces,
-#: slips, actuator values and mu are passed through untouched.
-NOISE_GROUPS: dict[str, tuple[str, ...]] = {
-    "position": ("x", "y", "z"),                                          # [m]
-    "angle": ("roll", "pitch", "yaw", "beta", "course"),                  # [rad]
-    "speed": ("vx", "vy", "vz", "speed"),                                 # [m/s]
-    "rate": ("roll_rate", "pitch_rate", "yaw_rate",
-             "omega_fl", "omega_fr", "omega_rl", "omega_rr"),             # [rad/s]
-    "accel": ("ax", "ay", "az"),                                          # [m/s^2]
-}
+class Reference(Message):
+    """The desired trajectory at one time (all SI)."""
+
+    s: float = 0.0  # [m] path length coordinate s_d = int V_x dt
+    x: float = 0.0  # [m] desired position x_d
+    y: float = 0.0  # [m] desired position y_d
+    psi: float = 0.0  # [rad] desired heading psi_d (a course angle), unwrapped
+    kappa: float = 0.0  # [1/m] curvature rho_d = a_y / V_x^2
+    dpsi: float = 0.0  # [rad/s] d psi_d / dt = rho_d V_x
+    v: float = 0.0  # [m/s] desired longitudinal speed V_x
+    dv: float = 0.0  # [m/s^2] dV_x,d / dt
+    dv_lead: float = 0.0  # [m/s^2] dV_x,d / dt at t + lead (feed-forward preview, see RecordedReference)
+    ax: float = 0.0  # [m/s^2] recorded longitudinal acceleration
+    ay: float = 0.0  # [m/s^2] recorded lateral acceleration
+    vy: float = 0.0  # [m/s] recorded lateral speed V_y (flatness reference)
+    dvy: float = 0.0  # [m/s^2] dV_y / dt
+    ddvy: float = 0.0  # [m/s^3] d^2 V_y / dt^2
+    r: float = 0.0  # [rad/s] recorded yaw rate
+    dr: float = 0.0  # [rad/s^2]
+    ddr: float = 0.0  # [rad/s^3]
+    x_rec: float = 0.0  # [m] recorded position (the "actual" drive, for reports)
+    y_rec: float = 0.0  # [m]
+    yaw_rec: float = 0.0  # [rad] recorded yaw
+    torque_rec: float = 0.0  # [N.m] recorded driver torque
+    steer_rec: float = 0.0  # [rad] recorded road-wheel angle
+    valid: bool = True  # False outside the recording (values held at the nearest end)
+
+
+class FEstimate(Message):
+    """Estimates of F for both ultra-local models, with what they were computed from."""
+
+    f1: float = 0.0  # [m/s^2] F1 of dz1 = F1 + alpha1 u1 (u1 in kN.m)
+    f2: float = 0.0  # [m/s^2] F2 of ddz2 = F2 + alpha2 u2 (u2 in deg)
+    z1: float = 0.0  # [m/s] V_x used
+    z2: float = 0.0  # [m] e_y used
+    u1: float = 0.0  # [kN.m] input held over the last interval
+    u2: float = 0.0  # [deg] input held over the last interval
+    alpha1: float = 0.0  # [m/s^2 per kN.m]
+    alpha2: float = 0.0  # [m/s^2 per deg]
+    valid1: bool = False  # window full (N1 + 1 samples)
+    valid2: bool = False
+
+
+class Tracking(Message):
+    """Tracking errors and controller internals at one tick."""
+
+    e_y: float = 0.0  # [m] lateral deviation in the path frame (+ left of the path)
+    de_y: float = 0.0  # [m/s]
+    e_long: float = 0.0  # [m] along-path deviation (+ ahead)
+    e_psi: float = 0.0  # [rad] yaw - psi_d
+    e_course: float = 0.0  # [rad] course - psi_d
+    e_v: float = 0.0  # [m/s] V_x - V_x,d
+    e_z2: float = 0.0  # [kg.m^2/s] flatness: z2 - z2_ref (0 for the others)
+    u1: float = 0.0  # [kN.m] torque before saturation (flatness: also kN.m)
+    u2: float = 0.0  # [deg] road-wheel angle before saturation
+    f1: float = 0.0  # [m/s^2] F1 used (model-free only)
+    f2: float = 0.0  # [m/s^2] F2 used (model-free only)
+    saturated: bool = False
+
+
+class SpeedLimit(Message):
+    """What a road-side beacon broadcasts."""
+
+    beacon: int = 0        # index in the track file's beacons: list
+    limit: float = 0.0     # [m/s] the speed limit
+    start: float = 0.0     # [m] the zone it applies to: arc lengths along the track
+    end: float = 0.0       # [m]
+    distance: float = 0.0  # [m] from the vehicle to the beacon when heard
+
+
+class Scalar(Message):
+    """One number."""
+
+    value: float = 0.0

@@ -16,7 +16,7 @@ All are tunable, so a graph's ``events:`` section switches a fault on and off mi
 Everything is off by default, and then the observer is the identity: it republishes the truth
 sample it holds, bit for bit, stamped with the truth's time.  Otherwise, each tick:
 
-1. the held truth sample is measured: for each group of :data:`components.msgs.NOISE_GROUPS`
+1. the held truth sample is measured: for each group of :data:`NOISE_GROUPS`
    (position [m], angle [rad], speed [m/s], rate [rad/s], accel [m/s^2]) every field of the
    group gets ``bias + drift_integral + std * N(0, 1)``, independent per field and per tick
    (derived fields such as ``speed`` or ``course`` are not recomputed from noisy parts); forces,
@@ -48,18 +48,28 @@ import numpy as np
 
 from dataflow import Component, Input, Output, Sample
 
-from .msgs import NOISE_GROUPS, VehicleState
+from .msgs import VehicleState
 
-__all__ = ["Observer", "Groups"]
+__all__ = ["Observer", "Groups", "NOISE_GROUPS"]
 
-assert set(VehicleState.field_types) == {"float64"}
-_HEADER = VehicleState().to_bytes()[:4]
+#: The observer's noise / bias groups: which VehicleState fields each one applies to.  Forces,
+#: slips, actuator values and mu are passed through untouched.
+NOISE_GROUPS: dict[str, tuple[str, ...]] = {
+    "position": ("x", "y", "z"),                                          # [m]
+    "angle": ("roll", "pitch", "yaw", "beta", "course"),                  # [rad]
+    "speed": ("vx", "vy", "vz", "speed"),                                 # [m/s]
+    "rate": ("roll_rate", "pitch_rate", "yaw_rate",
+             "omega_fl", "omega_fr", "omega_rl", "omega_rr"),             # [rad/s]
+    "accel": ("ax", "ay", "az"),                                          # [m/s^2]
+}
+
+# where each field sits in VehicleState's array form (VehicleState.to_array / from_array)
 _INDEX = {n: i for i, n in enumerate(VehicleState.fields)}
 
 
 @dataclass(frozen=True)
 class Groups:
-    """One value per measurement group (see :data:`components.msgs.NOISE_GROUPS`)."""
+    """One value per measurement group (see :data:`NOISE_GROUPS`)."""
 
     position: float = 0.0   # [m]
     angle: float = 0.0      # [rad]
@@ -141,12 +151,12 @@ class Observer(Component):
     def _measure(self, value: VehicleState) -> VehicleState:
         if not (self._noisy or self._drifting):
             return value
-        v = np.frombuffer(value.to_bytes(), dtype="<f8", offset=4).copy()
+        v = value.to_array().copy()
         if self._noisy:   # (bias + noise) in one sum, as before drift existed: same bits
             v[self._idx] += self._bias[self._idx] + self._std * self._noise_rng.standard_normal(self._idx.size)
         if self._drifting:
             v += self._drifted
-        return VehicleState.from_bytes(_HEADER + v.tobytes())
+        return VehicleState.from_array(v)
 
     def step(self, now, inputs):
         s = inputs.truth

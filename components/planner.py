@@ -52,9 +52,7 @@ from typing import Literal
 
 from dataflow import Component, Input, InputFile, Output
 
-from .beacons import SpeedLimit
-from .msgs import VehicleState
-from .reference import Reference
+from .msgs import Reference, SpeedLimit, VehicleState
 from .track import G, load_track
 
 __all__ = ["SpeedPlanner"]

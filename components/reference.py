@@ -25,38 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from dataflow import Component, InputFile, Message, Output
+from dataflow import Component, InputFile, Output
 
-__all__ = ["Reference", "ReferenceTrajectory", "rebuild_reference", "reference_from_states",
+from .msgs import Reference
+
+__all__ = ["ReferenceTrajectory", "rebuild_reference", "reference_from_states",
            "RecordedReference"]
-
-
-class Reference(Message):
-    """The desired trajectory at one time (all SI)."""
-
-    s: float = 0.0  # [m] path length coordinate s_d = int V_x dt
-    x: float = 0.0  # [m] desired position x_d
-    y: float = 0.0  # [m] desired position y_d
-    psi: float = 0.0  # [rad] desired heading psi_d (a course angle), unwrapped
-    kappa: float = 0.0  # [1/m] curvature rho_d = a_y / V_x^2
-    dpsi: float = 0.0  # [rad/s] d psi_d / dt = rho_d V_x
-    v: float = 0.0  # [m/s] desired longitudinal speed V_x
-    dv: float = 0.0  # [m/s^2] dV_x,d / dt
-    dv_lead: float = 0.0  # [m/s^2] dV_x,d / dt at t + lead (feed-forward preview, see RecordedReference)
-    ax: float = 0.0  # [m/s^2] recorded longitudinal acceleration
-    ay: float = 0.0  # [m/s^2] recorded lateral acceleration
-    vy: float = 0.0  # [m/s] recorded lateral speed V_y (flatness reference)
-    dvy: float = 0.0  # [m/s^2] dV_y / dt
-    ddvy: float = 0.0  # [m/s^3] d^2 V_y / dt^2
-    r: float = 0.0  # [rad/s] recorded yaw rate
-    dr: float = 0.0  # [rad/s^2]
-    ddr: float = 0.0  # [rad/s^3]
-    x_rec: float = 0.0  # [m] recorded position (the "actual" drive, for reports)
-    y_rec: float = 0.0  # [m]
-    yaw_rec: float = 0.0  # [rad] recorded yaw
-    torque_rec: float = 0.0  # [N.m] recorded driver torque
-    steer_rec: float = 0.0  # [rad] recorded road-wheel angle
-    valid: bool = True  # False outside the recording (values held at the nearest end)
 
 
 _SIGNALS = [f for f in Reference.fields if f != "valid"]

@@ -29,11 +29,8 @@ __all__ = ["Vehicle10DoF"]
 
 _MAX_SUBSTEP_NS = 2_000_000   # [ns] longest RK4 sub-step the plant is stable with (see vehicle_model)
 
-# VehicleState is the output vector of vehicle_model, float64 after float64: build it from the
-# array's bytes (the message's wire layout: a 4-byte CDR header, then little-endian doubles).
+# VehicleState's fields are the model's output vector, in order (VehicleState.from_array)
 assert VehicleState.fields == vm.OUTPUT_FIELDS
-assert set(VehicleState.field_types) == {"float64"} and VehicleState.size == 4 + 8 * vm.N_OUT
-_HEADER = VehicleState().to_bytes()[:4]
 
 
 def check_substeps(name: str, period_ns: int, substeps: int, max_ns: int) -> None:
@@ -42,11 +39,6 @@ def check_substeps(name: str, period_ns: int, substeps: int, max_ns: int) -> Non
     if sub_ns > max_ns:
         raise ValueError(f"{name}: sub-step of {sub_ns / 1e6:g} ms (period {period_ns / 1e6:g} ms / {substeps} "
                          f"substeps) is longer than the plant's stable {max_ns / 1e6:g} ms: raise substeps")
-
-
-def state_message(out: np.ndarray) -> VehicleState:
-    """The :class:`VehicleState` of an output vector of :func:`vehicle_model.vehicle_outputs`."""
-    return VehicleState.from_bytes(_HEADER + out.astype("<f8", copy=False).tobytes())
 
 
 class Vehicle10DoF(Component):
@@ -98,6 +90,6 @@ class Vehicle10DoF(Component):
             c = s.value
             self._u[vm.UT] = c.torque
             self._u[vm.UD] = c.steer
-        msg = state_message(vm.outputs_of(self.x, self._p))
+        msg = VehicleState.from_array(vm.outputs_of(self.x, self._p))
         self.x = vm.vehicle_step(self.x, self._u, self._p, self._dt, self._n)
         return {"state": msg}

@@ -56,21 +56,14 @@ from .msgs import Command, VehicleState
 from .vehicle import check_substeps
 from .vehicle_model import OUTPUT_FIELDS
 
-__all__ = ["VehicleMB", "state_message"]
+__all__ = ["VehicleMB"]
 
 _MAX_SUBSTEP_NS = 2_000_000   # [ns] longest RK4 sub-step (mu = 0.3 hard braking wants 1-2 ms)
 LAMBDA_H = 1.0                # |lambda| h the adaptive sub-steps keep on the wheel-spin mode
 ROLLOVER_ROLL = 1.0           # [rad] roll beyond which the step stops the run (the car is on its side)
 
-# vehicle_outputs fills VehicleState's fields in order (level 1's OUTPUT_FIELDS), float64 each
+# vehicle_outputs fills VehicleState's fields in order (level 1's OUTPUT_FIELDS)
 assert VehicleState.fields == OUTPUT_FIELDS and len(OUTPUT_FIELDS) == mm.N_OUT
-assert VehicleState.size == 4 + 8 * mm.N_OUT and set(VehicleState.field_types) == {"float64"}
-_HEADER = VehicleState().to_bytes()[:4]
-
-
-def state_message(out: np.ndarray) -> VehicleState:
-    """The :class:`VehicleState` of an output vector of :func:`vehicle_mb_model.vehicle_outputs`."""
-    return VehicleState.from_bytes(_HEADER + out.astype("<f8", copy=False).tobytes())
 
 
 class VehicleMB(Component):
@@ -179,7 +172,7 @@ class VehicleMB(Component):
         if s is not None:
             self._torque = float(s.value.torque)
             self._steer = 0.0 - float(s.value.steer)     # ISO + left -> model + right
-        msg = state_message(mm.vehicle_outputs(self.x, self._p))
+        msg = VehicleState.from_array(mm.vehicle_outputs(self.x, self._p))
         pr = self.params
         n = mm.substeps_for(self.x, self._p, self._dt, pr.substeps, pr.max_substeps, LAMBDA_H)
         self.last_substeps = n

@@ -4,7 +4,8 @@ import textwrap
 
 import pytest
 
-from components.demo import Scalar, first_order_step
+from components.demo import first_order_step
+from components.msgs import Scalar
 from dataflow.events import Event
 from dataflow.graph import GraphError, parse_graph
 from dataflow.log import read_topic

@@ -475,15 +475,13 @@ def _old_path_errors(x, y, yaw, vx, vy, x_d, y_d, psi_d, dpsi_d):
 
 
 def test_path_errors_tuple_is_the_reference_form_bit_for_bit():
-    from components.control import path_errors_tuple
     rng = np.random.default_rng(2)
     for row in rng.standard_normal((3000, 9)) * [300, 300, 20, 30, 2, 300, 300, 20, 0.5]:
         args = [float(v) for v in row]
         want = _old_path_errors(*args)
-        assert path_errors_tuple(*args) == want
         pe = path_errors(*args)
         assert (pe.e_y, pe.de_y, pe.e_long, pe.e_psi, pe.e_course) == want
-    assert path_errors_tuple(1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0) == \
+    assert path_errors(1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0) == \
         _old_path_errors(1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0)
 
 

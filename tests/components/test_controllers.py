@@ -29,11 +29,11 @@ from components.controllers import (
 )
 from components.driver import ReferenceDriver, pure_pursuit_steer
 from components.estimation import held_input_integral
-from components.estimator import AlgebraicEstimator, FEstimate
+from components.estimator import AlgebraicEstimator
 from components.msgs import Command, VehicleState
-from components.reference import Reference, reference_from_states
+from components.msgs import FEstimate, Reference
+from components.reference import reference_from_states
 from components.track import test_track as make_track
-from components.vehicle import state_message
 
 TS = 0.005
 DEG = math.pi / 180.0
@@ -280,7 +280,7 @@ def _record(T):
     h = Harness(ReferenceDriver)
     samples = []
     for k in range(int(round(T / TS))):
-        m = state_message(vm.outputs_of(x, P))
+        m = VehicleState.from_array(vm.outputs_of(x, P))
         samples.append(Sample(k * 5_000_000, k, m))
         c = h.step(state=m)["command"]
         # as the Vehicle10DoF component over a delay-1 edge: publish, then integrate
@@ -305,7 +305,7 @@ def _follow(cls, samples, params=None):
     ey, ev = [], []
     for k in range(len(samples)):
         d = Reference(**traj.at(k * TS))
-        m = state_message(vm.outputs_of(x, P))
+        m = VehicleState.from_array(vm.outputs_of(x, P))
         if he is not None:
             out = hc.step(measured=m, desired=d, f=he.step(measured=m, desired=d, command=prev)["f"])
         else:
@@ -353,22 +353,6 @@ def test_pid_and_flatness_baselines_stay_on_the_road(drive):
 
 # ----------------------------------------------------------------------------- fast step forms, bit for bit
 
-def test_message_maker_and_field_reader_agree_with_the_message_api():
-    from components.controllers import Tracking
-    from components.estimator import field_reader, message_maker
-    for cls in (FEstimate, Tracking, Command, VehicleState, Reference):
-        vals = tuple({"float64": 0.25 * (i + 1) - 3.0, "int64": i, "bool": i % 2 == 0}[t]
-                     for i, t in enumerate(cls.field_types))
-        made = message_maker(cls)(*vals)
-        ref = cls(**dict(zip(cls.fields, vals)))
-        assert type(made) is cls and made == ref and made.to_bytes() == ref.to_bytes()
-        assert made.values() == cls.from_bytes(ref.to_bytes()).values()
-        names = cls.fields[1::3]
-        assert field_reader(cls, names)(ref) == tuple(getattr(ref, n) for n in names)
-    with pytest.raises(ValueError, match="field order"):
-        field_reader(VehicleState, ("vx", "x"))
-
-
 def _drive_inputs(n, seed):
     """Measured states and references wandering around a curve, with jumps (saturation, rate
     limits) and a stop (the flatness speed floor)."""
@@ -399,7 +383,7 @@ class _RefTracker:
 
     def out(self, u1, u2, err, m, d, **diag):
         from components.control import saturate, to_command_units
-        from components.controllers import Tracking
+        from components.msgs import Tracking
         lim = self.lim
         t = saturate(u1, lim.torque_min, lim.torque_max)
         s = saturate(u2, -lim.steer_max, lim.steer_max)

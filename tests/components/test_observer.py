@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from components.msgs import NOISE_GROUPS, Command, VehicleState
+from components.msgs import Command, VehicleState
+from components.observer import NOISE_GROUPS
 from components.observer import Observer
 from components.vehicle import Vehicle10DoF
 from dataflow import ParamError

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.special import fresnel
 
-from components.reference import Reference, rebuild_reference
+from components.msgs import Reference
+from components.reference import rebuild_reference
 
 TS = 0.005
 

@@ -7,7 +7,7 @@ import pytest
 
 from components import vehicle_model as vm
 from components.msgs import Command, VehicleState
-from components.vehicle import Vehicle10DoF, state_message
+from components.vehicle import Vehicle10DoF
 from dataflow import ParamError, Sample
 from dataflow.testing import Harness
 
@@ -31,7 +31,7 @@ def test_adapter_reproduces_vehicle_step_exactly():
     for k, c in enumerate(cmds):
         out = h.step_samples(command=c)["state"]
         assert out.t == k * PERIOD_NS
-        assert out.value.to_bytes() == state_message(vm.outputs_of(x, p)).to_bytes()
+        assert out.value.to_bytes() == VehicleState.from_array(vm.outputs_of(x, p)).to_bytes()
         if c is not None:
             u = np.array([c.torque, c.steer])
         x = vm.vehicle_step(x, u, p, 0.005, 5)
@@ -90,10 +90,10 @@ def test_vehicle_params_are_settable_and_checked():
         Harness(Vehicle10DoF, params={"substeps": 2}, period="10ms")  # 5 ms sub-steps: unstable
 
 
-def test_state_message_is_the_keyword_message():
+def test_the_state_from_the_output_vector_is_the_keyword_message():
     rng = np.random.default_rng(0)
     out = rng.normal(size=vm.N_OUT)
-    assert state_message(out) == VehicleState(**dict(zip(VehicleState.fields, out.tolist())))
+    assert VehicleState.from_array(out) == VehicleState(**dict(zip(VehicleState.fields, out.tolist())))
     assert VehicleState.fields == vm.OUTPUT_FIELDS and len(VehicleState.fields) == 45
 
 

@@ -18,7 +18,7 @@ from components import vehicle_mb_model as mm
 from components import vehicle_model as vm
 from components.msgs import Command, VehicleState
 from components.vehicle import Vehicle10DoF
-from components.vehicle_mb import VehicleMB, state_message
+from components.vehicle_mb import VehicleMB
 from dataflow import Component, Output, ParamError
 from dataflow.testing import Harness
 
@@ -183,7 +183,7 @@ def test_adapter_reproduces_mb_step_exactly():
     for k, c in enumerate(cmds):
         out = h.step_samples(command=c)["state"]
         assert out.t == k * 5_000_000
-        assert out.value.to_bytes() == state_message(mm.vehicle_outputs(x, p)).to_bytes()
+        assert out.value.to_bytes() == VehicleState.from_array(mm.vehicle_outputs(x, p)).to_bytes()
         if c is not None:
             torque, steer = c.torque, -c.steer
         n = mm.substeps_for(x, p, DT, 5, 64, 1.0)
