@@ -194,7 +194,7 @@ def replay_rtf(log: pathlib.Path, variant: str, d: pathlib.Path) -> float:
 def same_messages(a: pathlib.Path, b: pathlib.Path) -> tuple[bool, int]:
     """Both logs hold the same messages: per topic, the same (log_time, payload) sequence in time
     order.  Returns (identical, messages compared)."""
-    from dataflow.log import fast_messages
+    from dataflow.mcap_read import fast_messages
     ma, mb = fast_messages(a), fast_messages(b)
     if set(ma) != set(mb):
         return False, 0

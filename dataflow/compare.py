@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from .log import LogError, fast_messages, log_info, log_summary, topic_type
+from .log import LogError, log_info, topic_type
+from .mcap_read import fast_messages, log_summary
 
 __all__ = ["SignalDiff", "compare_logs", "load_signals", "parse_tolerances"]
 

@@ -25,17 +25,13 @@ import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
-from .log import LogError, decompress_chunk
+from .mcap_read import (MAGIC, MESSAGE, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END, OP_FOOTER, OP_HEADER,
+                        OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA, RECORD, LogError, decompress_chunk)
 from .mcap_writer import McapWriter
 
 __all__ = ["recover", "RecoverResult", "Lost"]
 
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x08, 0x0C, 0x0F
 _KNOWN = set(range(0x01, 0x10))
-_REC = struct.Struct("<BQ")
-_MSG = struct.Struct("<HIQQ")
 _CHUNK = struct.Struct("<QQQII")          # start, end, uncompressed size, crc, compression length
 # a record header that can start a resynchronization: opcode, then a length < 2**40 bytes (a
 # lookahead: candidates may overlap)
@@ -282,7 +278,7 @@ class _Walk:
         pos = start
         try:
             while pos < foot:
-                op, length = _REC.unpack_from(d, pos)
+                op, length = RECORD.unpack_from(d, pos)
                 end = pos + 9 + length
                 if end > foot:
                     return
@@ -309,7 +305,7 @@ class _Walk:
                 continue
             for off in offsets.values():
                 try:
-                    op, length = _REC.unpack_from(self.data, off)
+                    op, length = RECORD.unpack_from(self.data, off)
                     if op != OP_MESSAGE_INDEX:
                         return
                     _, t = _message_index(_Body(self.data, off + 9, off + 9 + length))
@@ -327,7 +323,7 @@ class _Walk:
             if pos + 9 > self.n:
                 self._damage(pos, self.n, None, "the file is cut inside a record header")
                 return
-            op, length = _REC.unpack_from(self.data, pos)
+            op, length = RECORD.unpack_from(self.data, pos)
             end = pos + 9 + length
             if op in (OP_DATA_END, OP_FOOTER) and end <= self.n:
                 self._stop_counting()
@@ -392,7 +388,7 @@ class _Walk:
         """The chunk's schemas, channels and messages: all of them, or none if a record is bad."""
         pos, n, msgs, defs = 0, len(records), [], []
         while pos < n:
-            op, length = _REC.unpack_from(records, pos)
+            op, length = RECORD.unpack_from(records, pos)
             end = pos + 9 + length
             if end > n:
                 raise ValueError("a record overruns its chunk")
@@ -490,7 +486,7 @@ class _Walk:
         d, n = self.data, self.n
         if pos + 9 > n:
             return pos == n
-        op, length = _REC.unpack_from(d, pos)
+        op, length = RECORD.unpack_from(d, pos)
         end = pos + 9 + length
         if end > n:
             return False
@@ -538,10 +534,10 @@ class _Walk:
 
 def _message(buf, pos: int, end: int) -> tuple[int, int, int, int, bytes]:
     """(channel, sequence, log_time, publish_time, data) of the message record at buf[pos:end]."""
-    if end - pos < 9 + _MSG.size:
+    if end - pos < 9 + MESSAGE.size:
         raise ValueError("message record shorter than its header")
-    cid, seq, lt, pt = _MSG.unpack_from(buf, pos + 9)
-    return cid, seq, lt, pt, bytes(buf[pos + 9 + _MSG.size: end])
+    cid, seq, lt, pt = MESSAGE.unpack_from(buf, pos + 9)
+    return cid, seq, lt, pt, bytes(buf[pos + 9 + MESSAGE.size: end])
 
 
 def _opname(op: int) -> str:

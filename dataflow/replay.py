@@ -22,7 +22,8 @@ import yaml
 
 from .component import Component, Output
 from .graph import Graph, GraphError, parse_graph, read_text
-from .log import LogError, fast_messages, log_info, read_metadata
+from .log import LogError, log_info, read_metadata
+from .mcap_read import fast_messages, log_summary
 from .message import message_type_from_schema
 from .params import InputFile
 from .sample import Sample
@@ -55,9 +56,7 @@ class Player(Component):
     def ports_for(cls, params: "Player.Params") -> tuple[dict, dict]:
         info = log_info(params.log)
         outs = {}
-        with open(params.log, "rb") as f:
-            from mcap.reader import make_reader
-            summary = make_reader(f).get_summary()
+        summary = log_summary(params.log)
         by_topic = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
         for port, topic in params.topics.items():
             if topic not in info.topics or info.topics[topic].count == 0:

@@ -22,7 +22,8 @@ from dataflow import Component, Input, Message
 from dataflow.cli import main
 from dataflow.compare import compare_logs
 from dataflow.graph import GraphError, load_graph, parse_graph
-from dataflow.log import LogError, fast_messages, iter_samples, log_info, read_topic
+from dataflow.log import LogError, iter_samples, log_info, read_topic
+from dataflow.mcap_read import fast_messages
 from dataflow.mcap_writer import McapWriter
 from dataflow.recover import recover
 from dataflow.runtime import run_metadata
