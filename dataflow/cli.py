@@ -200,7 +200,7 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def cmd_ctl(args: argparse.Namespace) -> int:
-    from .control import ControlError, send_control
+    from .ctl import ControlError, send_control
     try:
         reply = send_control(args.run_id, args.command, args.value, endpoint=args.connect)
     except ControlError as exc:

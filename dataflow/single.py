@@ -146,7 +146,7 @@ class SingleRun:
         return res
 
     def _open_control(self):
-        from .control import ControlServer, apply_command
+        from .ctl import ControlServer, apply_command
         from .transport import free_port, open_session
         ep = f"tcp/127.0.0.1:{free_port()}"
         session = open_session(listen=[ep])

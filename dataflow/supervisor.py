@@ -132,7 +132,7 @@ class MultiRun:
         self.ctl = self._control_server()
 
     def _control_server(self):
-        from .control import ControlServer, apply_command
+        from .ctl import ControlServer, apply_command
         seekable = any(getattr(c.cls, "seekable", False) for c in self.graph.components.values())
 
         def on_seek(k0: int, start_ns: int) -> None:

@@ -272,7 +272,7 @@ def test_ctl_names_a_run_whose_process_is_gone_and_forgets_it(tmp_path, monkeypa
 
 def test_ticks_stepped_while_paused_in_realtime_are_not_overruns(tmp_path, monkeypatch):
     import threading
-    from dataflow.control import send_control
+    from dataflow.ctl import send_control
     from dataflow.graph import load_graph
     monkeypatch.setenv("DATAFLOW_RUN_DIR", str(tmp_path / "runs"))
     g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=0.1s", "clock.mode=realtime"])

@@ -189,7 +189,7 @@ def test_recover_keeps_a_prefix_at_every_cut(demo_log, tmp_path):
 def test_player_controls_step_a_paused_replay_tick_by_tick(demo_log, tmp_path, monkeypatch):
     import threading
     import time as _time
-    from dataflow.control import send_control
+    from dataflow.ctl import send_control
     monkeypatch.setenv("DATAFLOW_RUN_DIR", str(tmp_path / "runs"))
     g = replay_graph(demo_log, replace=["setpoint", "plant"])
     out = tmp_path / "ctl.mcap"

@@ -1,4 +1,5 @@
-"""Player controls of a running graph: pause, resume, step, seek, speed (``dataflow ctl``).
+"""Player controls of a running graph: pause, resume, step, seek, speed (``dataflow ctl``; the
+module is named for the command, not to be mistaken for the control laws of ``components.control``).
 
 A run that accepts controls declares a zenoh queryable ``dataflow/<run-id>/_ctl/control`` and
 writes where it listens to ``<run dir>/<run-id>.json`` (the run dir is ``$DATAFLOW_RUN_DIR`` or
