@@ -404,6 +404,12 @@ class _Ctx:
                 break
         return GraphError(self.file, line, _dotted(path), message)
 
+    def check_keys(self, raw: dict, known: set[str], path: tuple) -> None:
+        """The error for the first key of the mapping at ``path`` that is not in ``known``."""
+        for k in raw:
+            if k not in known:
+                raise self.err(path + (k,), f"unknown key (known: {', '.join(sorted(known))})")
+
 
 def load_graph(path: str | pathlib.Path, sets: list[str] | None = None, *, host: str | None = None) -> Graph:
     """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides; with ``host``,
@@ -422,9 +428,7 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
     parsed_sets = parse_set(sets)
     _apply_sets(data, parsed_sets, ctx)
     base = pathlib.Path(base_dir) if base_dir is not None else pathlib.Path.cwd()
-    for k in data:
-        if k not in _TOP_KEYS:
-            raise ctx.err((k,), f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    ctx.check_keys(data, _TOP_KEYS, ())
     name = data.get("name")
     if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name or ""):
         raise ctx.err(("name",), f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
@@ -484,9 +488,7 @@ def _hosts(raw: Any, clock_host: Any, specs: dict[str, ComponentSpec], base: pat
         h = h or {}
         if not isinstance(h, dict):
             raise ctx.err(path, "expected a mapping with listen, connect, zenoh_config")
-        for k in h:
-            if k not in _HOST_KEYS:
-                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_HOST_KEYS))})")
+        ctx.check_keys(h, _HOST_KEYS, path)
         eps = {}
         for k in ("listen", "connect"):
             v = h.get(k, [])
@@ -554,9 +556,7 @@ def _duration(v: Any, path: tuple, ctx: _Ctx, *, positive: bool = True) -> int:
 def _clock(raw: Any, ctx: _Ctx) -> ClockSpec:
     if not isinstance(raw, dict):
         raise ctx.err(("clock",), "expected a mapping with period, duration, mode")
-    for k in raw:
-        if k not in _CLOCK_KEYS:
-            raise ctx.err(("clock", k), f"unknown key (known: {', '.join(sorted(_CLOCK_KEYS))})")
+    ctx.check_keys(raw, _CLOCK_KEYS, ("clock",))
     period = _duration(raw.get("period", "5ms"), ("clock", "period"), ctx)
     duration = _duration(raw.get("duration", "10s"), ("clock", "duration"), ctx)
     mode = raw.get("mode", "sim")
@@ -577,9 +577,7 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
         return None
     if not isinstance(raw, dict):
         raise ctx.err(("record",), "expected a mapping (topics, exclude, process) or false")
-    for k in raw:
-        if k not in _RECORD_KEYS:
-            raise ctx.err(("record", k), f"unknown key (known: {', '.join(sorted(_RECORD_KEYS))})")
+    ctx.check_keys(raw, _RECORD_KEYS, ("record",))
     pats = []
     for key in ("topics", "exclude"):
         v = raw.get(key, ["*"] if key == "topics" else [])
@@ -675,9 +673,7 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
         raise ctx.err(path, "the name 'recorder' is reserved for the recorder the record: section adds")
     if not isinstance(raw, dict):
         raise ctx.err(path, "expected a mapping with type, params, inputs")
-    for k in raw:
-        if k not in _COMP_KEYS:
-            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_COMP_KEYS))})")
+    ctx.check_keys(raw, _COMP_KEYS, path)
     if "type" not in raw:
         raise ctx.err(path, "missing key 'type' (module:Class)")
     try:
@@ -738,9 +734,7 @@ def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: i
         path = ("events", i)
         if not isinstance(ev, dict):
             raise ctx.err(path, "expected a mapping with name, at or when, and set")
-        for k in ev:
-            if k not in _EVENT_KEYS:
-                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_EVENT_KEYS))})")
+        ctx.check_keys(ev, _EVENT_KEYS, path)
         name = ev.get("name", f"e{i}")
         if not isinstance(name, str) or not _NAME.match(name):
             raise ctx.err(path + ("name",), "event names are lower-case identifiers (a-z, 0-9, _)")
@@ -780,9 +774,7 @@ def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: i
 def _when(raw: Any, specs: dict[str, ComponentSpec], path: tuple, ctx: _Ctx) -> dict:
     if not isinstance(raw, dict):
         raise ctx.err(path, "expected {topic: component/port, field: NAME, above: X} (or below: X)")
-    for k in raw:
-        if k not in _WHEN_KEYS:
-            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_WHEN_KEYS))})")
+    ctx.check_keys(raw, _WHEN_KEYS, path)
     topic = raw.get("topic")
     if not isinstance(topic, str) or topic.count("/") != 1:
         raise ctx.err(path + ("topic",), f"expected component/port, got {topic!r}")
@@ -853,9 +845,7 @@ def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
         e = {"from": e}
     if not isinstance(e, dict):
         raise ctx.err(ipath, "expected producer/port or a mapping with from, delay, policy")
-    for k in e:
-        if k not in _INPUT_KEYS:
-            raise ctx.err(ipath + (k,), f"unknown key (known: {', '.join(sorted(_INPUT_KEYS))})")
+    ctx.check_keys(e, _INPUT_KEYS, ipath)
     src = e.get("from")
     if not isinstance(src, str) or src.count("/") != 1:
         raise ctx.err(ipath + ("from",), f"expected component/port, got {src!r}")

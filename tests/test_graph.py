@@ -96,6 +96,23 @@ BAD = [
     ("invalid yaml",
      "name: g\ncomponents: [\n",
      "g.yaml:3: invalid YAML: expected the node content, but found '<stream end>'"),
+    # one helper writes every "unknown key" line: each section's, byte for byte as before
+    ("unknown clock key",
+     GOOD.replace("duration: 1s}", "duration: 1s, tick: 1ms}"),
+     "g.yaml:2: clock.tick: unknown key (known: duration, mode, period, speed, start, window)"),
+    ("unknown record key",
+     GOOD + "record: {topics: ['*'], compresion: lz4}\n",
+     "g.yaml:10: record.compresion: unknown key (known: chunk_duration, chunk_size, compression, exclude, host, "
+     "process, topics)"),
+    ("unknown input key",
+     GOOD.replace("{x: src/out}", "{x: {from: src/out, dealy: 1}}"),
+     "g.yaml:9: components.gain.inputs.x.dealy: unknown key (known: delay, from, policy, tolerance)"),
+    ("unknown host key",
+     GOOD + "hosts:\n  a: {listen: [tcp/127.0.0.1:7447], port: 7447}\n",
+     "g.yaml:11: hosts.a.port: unknown key (known: connect, listen, zenoh_config)"),
+    ("unknown event condition key",
+     GOOD + "events:\n  - when: {topic: gain/y, field: value, above: 1.0, hysteresis: 0.1}\n    set: {gain.k: 1.0}\n",
+     "g.yaml:11: events[0].when.hysteresis: unknown key (known: above, below, field, topic)"),
 ]
 
 
