@@ -73,8 +73,6 @@ def free_port(host: str = "127.0.0.1") -> int:
 # halves the round trip between two processes on this kind of machine (bench/_study_notes.md)
 ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
                  "net: (handover: app), app: (worker_threads: 2))")
-# the low-latency transport does not fragment: a message must fit in one 48 KiB batch
-MAX_PAYLOAD = 48_000
 
 
 def prepare_runtime_env(env: dict | None = None) -> dict:

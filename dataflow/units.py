@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import re
 
-__all__ = ["parse_duration", "format_duration"]
+__all__ = ["parse_duration"]
 
 _UNITS = {"ns": 1, "us": 1_000, "ms": 1_000_000, "s": 1_000_000_000, "min": 60_000_000_000,
           "h": 3_600_000_000_000}
@@ -41,9 +41,3 @@ def parse_duration(v: object) -> int:
         raise ValueError(f"duration must not be negative, got {v!r}")
     return int(ns)
 
-
-def format_duration(ns: int) -> str:
-    for unit in ("h", "min", "s", "ms", "us"):
-        if ns % _UNITS[unit] == 0 and ns >= _UNITS[unit]:
-            return f"{ns // _UNITS[unit]}{unit}"
-    return f"{ns}ns"
