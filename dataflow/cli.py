@@ -219,38 +219,38 @@ def cmd_report(args: argparse.Namespace) -> int:
     dataflow itself knows nothing of what the signals mean."""
     from .graph import parse_yaml
     from .replay import graph_from_log
-    names = set()
+    names, base = set(), None
     for log in args.logs:
-        text, _, _ = graph_from_log(log)
+        text, graph_dir, _ = graph_from_log(log)
         try:
             data = parse_yaml(text, str(log))[0]
         except GraphError:
             data = None
         names.add(data.get("report") if isinstance(data, dict) else None)
+        base = base or graph_dir
     target = args.using or (names.pop() if len(names) == 1 else None)
     if target is None:
         why = "name none" if names in ({None}, set()) else f"name different ones ({', '.join(map(str, names))})"
         return _fail(f"the logs' graphs {why} under `report:`; pass --using module:function")
-    fn = report_function(target, "--using" if args.using else "report")
+    fn = (report_function(target, "--using") if args.using else
+          report_function(target, "report", base_dir=base))
     return int(fn([pathlib.Path(p) for p in args.logs], out=pathlib.Path(args.out) if args.out else None,
                   as_json=args.json) or 0)
 
 
-def report_function(target: str, where: str = "--using"):
-    """The function ``module:function`` names, checked to be a report: callable as
-    ``fn(logs, out=..., as_json=...)``; a one-line GraphError naming the target otherwise."""
-    import importlib
+def report_function(target: str, where: str = "--using", base_dir: pathlib.Path | None = None):
+    """The function ``module:function`` names (found as a component's ``type:`` is, beside the
+    graph in ``base_dir`` too: :func:`dataflow.resolve.resolve_name`), checked to be a report:
+    callable as ``fn(logs, out=..., as_json=...)``; a one-line GraphError naming the target
+    otherwise."""
+    from .resolve import resolve_name
     mod_name, sep, fn_name = str(target).partition(":")
     if not sep or not mod_name or not fn_name:
         raise GraphError(where, None, str(target), "expected module:function, e.g. components.report:report")
     try:
-        obj = importlib.import_module(mod_name)
-    except Exception as exc:   # ImportError, and whatever the module raises while it loads
-        raise GraphError(where, None, target, f"cannot import {mod_name!r}: {type(exc).__name__}: {exc}") from None
-    for part in fn_name.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise GraphError(where, None, target, f"module {mod_name!r} has no {fn_name!r}")
+        obj = resolve_name(target, base_dir)
+    except ValueError as exc:
+        raise GraphError(where, None, target, str(exc)) from None
     if not callable(obj) or isinstance(obj, type):
         raise GraphError(where, None, target, f"not a report function (a {type(obj).__name__})")
     try:

@@ -10,11 +10,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import fnmatch
-import importlib
 import math
 import pathlib
 import re
-import sys
 from typing import Any
 
 import yaml
@@ -22,6 +20,7 @@ import yaml
 from .component import POLICIES, Component, Input
 from .events import EVENTS, Event, EventSource, EventSpec, get_path
 from .params import ParamError, build_params, files_unchecked, param_keys
+from .resolve import resolve_name
 from .units import parse_duration
 
 __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
@@ -604,29 +603,12 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
 
 
 def resolve_type(type_name: str, base_dir: pathlib.Path | None = None) -> type:
-    """Import ``module:Class``; raises ValueError with a one-line reason."""
+    """The Component class ``module:Class`` names (found as :func:`dataflow.resolve.resolve_name`
+    says: on sys.path, beside the graph in ``base_dir`` or its parents, or through its package's
+    MOVED table); raises ValueError with a one-line reason."""
     if not isinstance(type_name, str) or ":" not in type_name:
         raise ValueError(f"expected module:Class, got {type_name!r}")
-    mod_name, _, attr = type_name.partition(":")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ModuleNotFoundError as exc:
-        extra = [str(p) for p in (pathlib.Path.cwd(), base_dir.parent if base_dir else None) if p]
-        added = [p for p in extra if p not in sys.path]
-        if not added or exc.name != mod_name.split(".")[0]:
-            raise ValueError(f"cannot import module {mod_name!r}: {exc}") from None
-        sys.path.extend(added)
-        try:
-            mod = importlib.import_module(mod_name)
-        except Exception as exc2:
-            raise ValueError(f"cannot import module {mod_name!r}: {exc2}") from None
-    except Exception as exc:
-        raise ValueError(f"cannot import module {mod_name!r}: {type(exc).__name__}: {exc}") from None
-    obj = mod
-    for part in attr.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise ValueError(f"module {mod_name!r} has no {attr!r}")
+    obj = resolve_name(type_name, base_dir)
     if not (isinstance(obj, type) and issubclass(obj, Component)):
         raise ValueError(f"{type_name} is not a dataflow Component class")
     return obj

@@ -239,15 +239,16 @@ def _report_module(tmp_path, monkeypatch):
     ("myreports:Report", "error: --using: myreports:Report: not a report function (a type)"),
     ("myreports:nope", "error: --using: myreports:nope: module 'myreports' has no 'nope'"),
     ("myreports", "error: --using: myreports: expected module:function, e.g. components.report:report"),
-    ("nosuchmodule:f", "error: --using: nosuchmodule:f: cannot import 'nosuchmodule': "
-                       "ModuleNotFoundError: No module named 'nosuchmodule'"),
-    ("brokenreports:f", "error: --using: brokenreports:f: cannot import 'brokenreports': RuntimeError: half written"),
+    ("nosuchmodule:f", "error: --using: nosuchmodule:f: cannot import module 'nosuchmodule': "
+                       "No module named 'nosuchmodule' (looked on sys.path and in the working directory {cwd})"),
+    ("brokenreports:f", "error: --using: brokenreports:f: cannot import module 'brokenreports': RuntimeError: "
+                        "half written"),
 ])
 def test_report_using_something_that_is_not_a_report_is_one_line_status_2(demo_log, tmp_path, monkeypatch,
                                                                          capsys, target, line):
     _report_module(tmp_path, monkeypatch)
     assert main(["report", str(demo_log), "--using", target]) == 2
-    assert capsys.readouterr().err.splitlines() == [line]
+    assert capsys.readouterr().err.splitlines() == [line.format(cwd=pathlib.Path.cwd())]
 
 
 def test_report_using_a_report_function_calls_it(demo_log, tmp_path, monkeypatch, capsys):
