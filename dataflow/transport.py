@@ -7,7 +7,8 @@ keeps runs apart.
 
 A data payload is a 25-byte header (tick, t, seq, flag) followed by the message's bytes; a flag of
 0 is the "nothing this tick" marker, which carries no message.  Publishers are reliable with
-congestion control BLOCK (lossless) and ``express`` (no batching delay).
+congestion control BLOCK (lossless) and ``express`` (no batching delay).  Every setting here,
+and the measurements behind it: ``docs/transport.md``.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 
 # zenoh's five tokio pools folded into one of two threads: with the low-latency transport this
-# halves the round trip between two processes on this kind of machine (bench/_study_notes.md)
+# halves the round trip between two processes on this kind of machine (docs/transport.md)
 ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
                  "net: (handover: app), app: (worker_threads: 2))")
 
