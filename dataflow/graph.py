@@ -758,9 +758,7 @@ def _when(raw: Any, specs: dict[str, ComponentSpec], path: tuple, ctx: _Ctx) -> 
         raise ctx.err(path, "expected {topic: component/port, field: NAME, above: X} (or below: X)")
     ctx.check_keys(raw, _WHEN_KEYS, path)
     topic = raw.get("topic")
-    if not isinstance(topic, str) or topic.count("/") != 1:
-        raise ctx.err(path + ("topic",), f"expected component/port, got {topic!r}")
-    src, port = topic.split("/")
+    src, port = _topic_of(topic, path + ("topic",), ctx)
     if src not in specs or port not in specs[src].outputs:
         known = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.outputs)
         raise ctx.err(path + ("topic",), f"no topic {topic!r} (topics: {', '.join(known)})")
@@ -828,9 +826,7 @@ def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
     if not isinstance(e, dict):
         raise ctx.err(ipath, "expected producer/port or a mapping with from, delay, policy")
     ctx.check_keys(e, _INPUT_KEYS, ipath)
-    src = e.get("from")
-    if not isinstance(src, str) or src.count("/") != 1:
-        raise ctx.err(ipath + ("from",), f"expected component/port, got {src!r}")
+    src, src_port = _topic_of(e.get("from"), ipath + ("from",), ctx)
     delay = e.get("delay", 0)
     if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
         raise ctx.err(ipath + ("delay",), f"expected a number of ticks >= 0, got {delay!r}")
@@ -840,8 +836,15 @@ def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
     tol = spec.tolerance
     if "tolerance" in e:
         tol = _duration(e["tolerance"], ipath + ("tolerance",), ctx, positive=False)
-    a, b = src.split("/")
-    return EdgeSpec(port, a, b, delay, policy, tol)
+    return EdgeSpec(port, src, src_port, delay, policy, tol)
+
+
+def _topic_of(v: Any, path: tuple, ctx: _Ctx) -> tuple[str, str]:
+    """(component, port) of a ``component/port`` value."""
+    if not isinstance(v, str) or v.count("/") != 1:
+        raise ctx.err(path, f"expected component/port, got {v!r}")
+    src, port = v.split("/")
+    return src, port
 
 
 def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
