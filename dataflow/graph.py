@@ -10,11 +10,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import fnmatch
-import importlib
 import math
 import pathlib
 import re
-import sys
 from typing import Any
 
 import yaml
@@ -23,6 +21,7 @@ from .component import POLICIES, Component, Input
 from .message import same_schema
 from .events import EVENTS, Event, EventSource, EventSpec, get_path
 from .params import ParamError, build_params, files_unchecked, param_keys
+from .resolve import resolve_name
 from .units import parse_duration
 
 __all__ = ["GraphError", "Graph", "ComponentSpec", "EdgeSpec", "ClockSpec", "RecordSpec", "load_graph",
@@ -405,6 +404,12 @@ class _Ctx:
                 break
         return GraphError(self.file, line, _dotted(path), message)
 
+    def check_keys(self, raw: dict, known: set[str], path: tuple) -> None:
+        """The error for the first key of the mapping at ``path`` that is not in ``known``."""
+        for k in raw:
+            if k not in known:
+                raise self.err(path + (k,), f"unknown key (known: {', '.join(sorted(known))})")
+
 
 def load_graph(path: str | pathlib.Path, sets: list[str] | None = None, *, host: str | None = None) -> Graph:
     """Read and validate a graph file; ``sets`` are ``--set C.P=V`` overrides; with ``host``,
@@ -423,9 +428,7 @@ def parse_graph(text: str, *, file: str = "<graph>", base_dir: pathlib.Path | st
     parsed_sets = parse_set(sets)
     _apply_sets(data, parsed_sets, ctx)
     base = pathlib.Path(base_dir) if base_dir is not None else pathlib.Path.cwd()
-    for k in data:
-        if k not in _TOP_KEYS:
-            raise ctx.err((k,), f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    ctx.check_keys(data, _TOP_KEYS, ())
     name = data.get("name")
     if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name or ""):
         raise ctx.err(("name",), f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
@@ -485,9 +488,7 @@ def _hosts(raw: Any, clock_host: Any, specs: dict[str, ComponentSpec], base: pat
         h = h or {}
         if not isinstance(h, dict):
             raise ctx.err(path, "expected a mapping with listen, connect, zenoh_config")
-        for k in h:
-            if k not in _HOST_KEYS:
-                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_HOST_KEYS))})")
+        ctx.check_keys(h, _HOST_KEYS, path)
         eps = {}
         for k in ("listen", "connect"):
             v = h.get(k, [])
@@ -555,9 +556,7 @@ def _duration(v: Any, path: tuple, ctx: _Ctx, *, positive: bool = True) -> int:
 def _clock(raw: Any, ctx: _Ctx) -> ClockSpec:
     if not isinstance(raw, dict):
         raise ctx.err(("clock",), "expected a mapping with period, duration, mode")
-    for k in raw:
-        if k not in _CLOCK_KEYS:
-            raise ctx.err(("clock", k), f"unknown key (known: {', '.join(sorted(_CLOCK_KEYS))})")
+    ctx.check_keys(raw, _CLOCK_KEYS, ("clock",))
     period = _duration(raw.get("period", "5ms"), ("clock", "period"), ctx)
     duration = _duration(raw.get("duration", "10s"), ("clock", "duration"), ctx)
     mode = raw.get("mode", "sim")
@@ -578,9 +577,7 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
         return None
     if not isinstance(raw, dict):
         raise ctx.err(("record",), "expected a mapping (topics, exclude, process) or false")
-    for k in raw:
-        if k not in _RECORD_KEYS:
-            raise ctx.err(("record", k), f"unknown key (known: {', '.join(sorted(_RECORD_KEYS))})")
+    ctx.check_keys(raw, _RECORD_KEYS, ("record",))
     pats = []
     for key in ("topics", "exclude"):
         v = raw.get(key, ["*"] if key == "topics" else [])
@@ -607,29 +604,12 @@ def _record(raw: Any, ctx: _Ctx) -> RecordSpec | None:
 
 
 def resolve_type(type_name: str, base_dir: pathlib.Path | None = None) -> type:
-    """Import ``module:Class``; raises ValueError with a one-line reason."""
+    """The Component class ``module:Class`` names (found as :func:`dataflow.resolve.resolve_name`
+    says: on sys.path, beside the graph in ``base_dir`` or its parents, or through its package's
+    MOVED table); raises ValueError with a one-line reason."""
     if not isinstance(type_name, str) or ":" not in type_name:
         raise ValueError(f"expected module:Class, got {type_name!r}")
-    mod_name, _, attr = type_name.partition(":")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ModuleNotFoundError as exc:
-        extra = [str(p) for p in (pathlib.Path.cwd(), base_dir.parent if base_dir else None) if p]
-        added = [p for p in extra if p not in sys.path]
-        if not added or exc.name != mod_name.split(".")[0]:
-            raise ValueError(f"cannot import module {mod_name!r}: {exc}") from None
-        sys.path.extend(added)
-        try:
-            mod = importlib.import_module(mod_name)
-        except Exception as exc2:
-            raise ValueError(f"cannot import module {mod_name!r}: {exc2}") from None
-    except Exception as exc:
-        raise ValueError(f"cannot import module {mod_name!r}: {type(exc).__name__}: {exc}") from None
-    obj = mod
-    for part in attr.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise ValueError(f"module {mod_name!r} has no {attr!r}")
+    obj = resolve_name(type_name, base_dir)
     if not (isinstance(obj, type) and issubclass(obj, Component)):
         raise ValueError(f"{type_name} is not a dataflow Component class")
     return obj
@@ -676,9 +656,7 @@ def _component(name: Any, raw: Any, clock: ClockSpec, seed: int, base: pathlib.P
         raise ctx.err(path, "the name 'recorder' is reserved for the recorder the record: section adds")
     if not isinstance(raw, dict):
         raise ctx.err(path, "expected a mapping with type, params, inputs")
-    for k in raw:
-        if k not in _COMP_KEYS:
-            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_COMP_KEYS))})")
+    ctx.check_keys(raw, _COMP_KEYS, path)
     if "type" not in raw:
         raise ctx.err(path, "missing key 'type' (module:Class)")
     try:
@@ -739,9 +717,7 @@ def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: i
         path = ("events", i)
         if not isinstance(ev, dict):
             raise ctx.err(path, "expected a mapping with name, at or when, and set")
-        for k in ev:
-            if k not in _EVENT_KEYS:
-                raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_EVENT_KEYS))})")
+        ctx.check_keys(ev, _EVENT_KEYS, path)
         name = ev.get("name", f"e{i}")
         if not isinstance(name, str) or not _NAME.match(name):
             raise ctx.err(path + ("name",), "event names are lower-case identifiers (a-z, 0-9, _)")
@@ -781,13 +757,9 @@ def _events(raw: Any, specs: dict[str, ComponentSpec], clock: ClockSpec, seed: i
 def _when(raw: Any, specs: dict[str, ComponentSpec], path: tuple, ctx: _Ctx) -> dict:
     if not isinstance(raw, dict):
         raise ctx.err(path, "expected {topic: component/port, field: NAME, above: X} (or below: X)")
-    for k in raw:
-        if k not in _WHEN_KEYS:
-            raise ctx.err(path + (k,), f"unknown key (known: {', '.join(sorted(_WHEN_KEYS))})")
+    ctx.check_keys(raw, _WHEN_KEYS, path)
     topic = raw.get("topic")
-    if not isinstance(topic, str) or topic.count("/") != 1:
-        raise ctx.err(path + ("topic",), f"expected component/port, got {topic!r}")
-    src, port = topic.split("/")
+    src, port = _topic_of(topic, path + ("topic",), ctx)
     if src not in specs or port not in specs[src].outputs:
         known = sorted(f"{c.name}/{p}" for c in specs.values() for p in c.outputs)
         raise ctx.err(path + ("topic",), f"no topic {topic!r} (topics: {', '.join(known)})")
@@ -854,12 +826,8 @@ def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
         e = {"from": e}
     if not isinstance(e, dict):
         raise ctx.err(ipath, "expected producer/port or a mapping with from, delay, policy")
-    for k in e:
-        if k not in _INPUT_KEYS:
-            raise ctx.err(ipath + (k,), f"unknown key (known: {', '.join(sorted(_INPUT_KEYS))})")
-    src = e.get("from")
-    if not isinstance(src, str) or src.count("/") != 1:
-        raise ctx.err(ipath + ("from",), f"expected component/port, got {src!r}")
+    ctx.check_keys(e, _INPUT_KEYS, ipath)
+    src, src_port = _topic_of(e.get("from"), ipath + ("from",), ctx)
     delay = e.get("delay", 0)
     if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
         raise ctx.err(ipath + ("delay",), f"expected a number of ticks >= 0, got {delay!r}")
@@ -869,8 +837,15 @@ def _edge(port: str, e: Any, spec: Input, ipath: tuple, ctx: _Ctx) -> EdgeSpec:
     tol = spec.tolerance
     if "tolerance" in e:
         tol = _duration(e["tolerance"], ipath + ("tolerance",), ctx, positive=False)
-    a, b = src.split("/")
-    return EdgeSpec(port, a, b, delay, policy, tol)
+    return EdgeSpec(port, src, src_port, delay, policy, tol)
+
+
+def _topic_of(v: Any, path: tuple, ctx: _Ctx) -> tuple[str, str]:
+    """(component, port) of a ``component/port`` value."""
+    if not isinstance(v, str) or v.count("/") != 1:
+        raise ctx.err(path, f"expected component/port, got {v!r}")
+    src, port = v.split("/")
+    return src, port
 
 
 def _check_edges(specs: dict[str, ComponentSpec], ctx: _Ctx) -> None:
