@@ -8,8 +8,8 @@
 - :class:`SpeedLimit`: what a road-side beacon broadcasts;
 - :class:`Scalar`: one number (the demo loop).
 
-``VehicleState`` is both the plant's ground truth (``components.vehicle:Vehicle10DoF``) and what
-pro-SiVIC's observer sensor publishes (``components.observer:Observer``, with optional noise,
+``VehicleState`` is both the plant's ground truth (``components.plant.vehicle:Vehicle10DoF``) and what
+pro-SiVIC's observer sensor publishes (``components.sensors.observer:Observer``, with optional noise,
 bias, dropouts and latency).  Frames (ISO 8855): x forward, y left, z up; angles positive
 counter-clockwise seen along the axis (yaw / steer to the left, roll with the left side up, pitch
 nose down).  Its fields are, in order, the plants' output vector (``OUTPUT_FIELDS`` of the

@@ -246,7 +246,7 @@ def report_function(target: str, where: str = "--using", base_dir: pathlib.Path 
     from .resolve import resolve_name
     mod_name, sep, fn_name = str(target).partition(":")
     if not sep or not mod_name or not fn_name:
-        raise GraphError(where, None, str(target), "expected module:function, e.g. components.report:report")
+        raise GraphError(where, None, str(target), "expected module:function, e.g. components.analysis.report:report")
     try:
         obj = resolve_name(target, base_dir)
     except ValueError as exc:

@@ -5,18 +5,18 @@
 #   dataflow run graphs/record_drive.yaml --single-process --record data/reference_drive_hard.mcap \
 #       --set driver.variant=hard --set vehicle.vx0=30.0 --set clock.duration=50s
 # normal: profile 0.45 g, recorded peak 0.51 g, lap 60.3 s; hard: profile 0.8 g, peak 0.84 g, lap 48.5 s.
-# vx0 is the profile's speed at the start line (components.track.test_track(variant).v[0]).
+# vx0 is the profile's speed at the start line (components.reference.track.test_track(variant).v[0]).
 name: reference-drive
 clock: {period: 5ms, duration: 62s, mode: sim}
 record: {topics: [vehicle/state, driver/command]}
 components:
   driver:
-    type: components.driver:ReferenceDriver
+    type: components.reference.driver:ReferenceDriver
     params: {variant: normal}
     inputs: {state: vehicle/state}
     process: sim
   vehicle:
-    type: components.vehicle:Vehicle10DoF
+    type: components.plant.vehicle:Vehicle10DoF
     params: {mu: 1.0, substeps: 5, vx0: 23.422026814797103}   # the track's start: origin, heading 0, profile speed
     inputs:
       command: {from: driver/command, delay: 1}

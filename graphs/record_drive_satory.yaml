@@ -10,12 +10,12 @@ clock: {period: 5ms, duration: 190s, mode: sim}
 record: {topics: [vehicle/state, driver/command]}
 components:
   driver:
-    type: components.driver:ReferenceDriver
+    type: components.reference.driver:ReferenceDriver
     params: {track: ../data/satory_routiere.yaml, understeer_gradient: 0.0001}
     inputs: {state: vehicle/state}
     process: sim
   vehicle:
-    type: components.vehicle_mb:VehicleMB
+    type: components.plant.multibody:VehicleMB
     params: {mu: 1.0, vx0: 25.0}   # the track's start: origin, heading 0, profile speed
     inputs:
       command: {from: driver/command, delay: 1}

@@ -7,24 +7,24 @@
 name: sil-flat
 clock: {period: 5ms, duration: 60s, mode: sim}     # 200 Hz control, one lap of the test track (60.3 s)
 record: {topics: ["*"], process: control}   # beside the controller: only the sim topics cross
-report: components.report:report
+report: components.analysis.report:report
 components:
   reference:
-    type: components.reference:RecordedReference
+    type: components.reference.recorded:RecordedReference
     params: {source: ../data/reference_drive.mcap, topic: vehicle/state, lead: 0.01}   # lead: speed feed-forward preview
     process: control
   vehicle:
-    type: components.vehicle:Vehicle10DoF
+    type: components.plant.vehicle:Vehicle10DoF
     params: {mu: 1.0, substeps: 5, vx0: 23.422026814797103}   # starts where the recorded drive starts
     inputs:
       command: {from: controller/command, delay: 1}
     process: sim
   observer:
-    type: components.observer:Observer
+    type: components.sensors.observer:Observer
     inputs: {truth: vehicle/state}
     process: sim
   controller:
-    type: components.controllers:FlatnessController   # poles: see its docstring
+    type: components.control.controllers:FlatnessController   # poles: see its docstring
     inputs:
       measured: observer/state
       desired: reference/target

@@ -16,7 +16,7 @@
 name: sil-level2-events
 clock: {period: 5ms, duration: 250s, mode: sim}     # one lap, slower in the rain, with a stop
 record: {topics: ["*"], process: control}
-report: components.report:report
+report: components.analysis.report:report
 events:
   - name: rain
     when: {topic: reference/target, field: s, above: 680.0}
@@ -32,27 +32,27 @@ events:
     set: {vehicle.mass: 1900.0}
 components:
   reference:
-    type: components.planner:SpeedPlanner
+    type: components.reference.planner:SpeedPlanner
     params: {track: ../data/satory_routiere.yaml, mu: 1.0, v0: 25.0}   # told mu: the road's, by default
     inputs: {limits: beacons/limit, measured: observer/state}   # measured: for geometry: car
     process: control
   beacons:
-    type: components.beacons:Beacons
+    type: components.reference.beacons:Beacons
     params: {track: ../data/satory_routiere.yaml}
     inputs: {state: {from: observer/state, delay: 1}}
     process: control                  # beside the planner: only the observer's state crosses
   vehicle:
-    type: components.vehicle_mb:VehicleMB
+    type: components.plant.multibody:VehicleMB
     params: {mu: 1.0, vx0: 25.0}
     inputs:
       command: {from: controller/command, delay: 1}
     process: sim
   observer:
-    type: components.observer:Observer
+    type: components.sensors.observer:Observer
     inputs: {truth: vehicle/state}
     process: sim
   estimator:
-    type: components.estimator:AlgebraicEstimator
+    type: components.control.estimator:AlgebraicEstimator
     # tau_lat 50 ms at level 2 (15 ms, level 1's noise-free optimum, gives 0.27 m here and a car
     # that rolls over after small sensor biases; docs/results.md)
     params: {tau_long: 0.025, tau_lat: 0.05, alpha_long: 1.5, alpha_lat: 1.95, input_delay_long: 1, input_delay_lat: 0}
@@ -62,7 +62,7 @@ components:
       command: {from: controller/command, delay: 1}
     process: control
   controller:
-    type: components.controllers:ModelFreeController
+    type: components.control.controllers:ModelFreeController
     params:
       longitudinal: {alpha: 1.5, kp: 2.0}
       # level-2 gains: wn 3 rad/s, zeta 0.83 (the paper's kp 1.9, kd 0.5 let e_y reach 1.5 m in

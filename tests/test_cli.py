@@ -238,7 +238,7 @@ def _report_module(tmp_path, monkeypatch):
     ("myreports:NOT_CALLABLE", "error: --using: myreports:NOT_CALLABLE: not a report function (a int)"),
     ("myreports:Report", "error: --using: myreports:Report: not a report function (a type)"),
     ("myreports:nope", "error: --using: myreports:nope: module 'myreports' has no 'nope'"),
-    ("myreports", "error: --using: myreports: expected module:function, e.g. components.report:report"),
+    ("myreports", "error: --using: myreports: expected module:function, e.g. components.analysis.report:report"),
     ("nosuchmodule:f", "error: --using: nosuchmodule:f: cannot import module 'nosuchmodule': "
                        "No module named 'nosuchmodule' (looked on sys.path and in the working directory {cwd})"),
     ("brokenreports:f", "error: --using: brokenreports:f: cannot import module 'brokenreports': RuntimeError: "

@@ -274,7 +274,7 @@ def test_a_corrupt_zstd_chunk_is_a_one_line_error_for_compare_read_and_report(si
     assert main(["compare", str(sil_log), str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and line.fullmatch(err.removeprefix("error: ").rstrip("\n")), err
-    assert main(["report", str(bad), "--using", "components.report:report", "--out", str(tmp_path / "r")]) == 2
+    assert main(["report", str(bad), "--using", "components.analysis.report:report", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and line.fullmatch(err.removeprefix("error: ").rstrip("\n")), err
     with pytest.raises(LogError, match=line.pattern):

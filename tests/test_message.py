@@ -156,7 +156,7 @@ ROS2_PACKAGE = re.compile(r"^(?!.*__)(?!.*_$)[a-z][a-z0-9_]*$")   # rosidl_adapt
 
 
 @pytest.mark.parametrize("module, pkg", [
-    ("__main__", "main"), ("components.vehicle", "components"), ("tests", "tests"), ("My-Pkg.x", "my_pkg"),
+    ("__main__", "main"), ("components.plant.vehicle", "components"), ("tests", "tests"), ("My-Pkg.x", "my_pkg"),
     ("_a__b_", "a_b"), ("9lives", "lives"), ("__", "dataflow"),
 ])
 def test_the_schema_package_is_a_valid_ros2_package_name(module, pkg):

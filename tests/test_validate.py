@@ -23,7 +23,7 @@ clock: {period: 5ms, duration: 1s}
 record: false
 components:
   reference:
-    type: components.reference:RecordedReference
+    type: components.reference.recorded:RecordedReference
     params: {source: ../data/missing_drive.mcap}
 """
 
@@ -68,10 +68,10 @@ def test_a_missing_input_file_given_by_set_names_the_set(capsys):
 
 
 def test_every_shipped_file_param_is_declared_an_input_file():
-    from components.beacons import Beacons
-    from components.driver import ReferenceDriver
-    from components.planner import SpeedPlanner
-    from components.reference import RecordedReference
+    from components.reference.beacons import Beacons
+    from components.reference.driver import ReferenceDriver
+    from components.reference.planner import SpeedPlanner
+    from components.reference.recorded import RecordedReference
     from dataflow.replay import Player
     import typing
     for cls, name in [(RecordedReference, "source"), (Beacons, "track"), (SpeedPlanner, "track"),
@@ -234,7 +234,7 @@ clock: {{period: 5ms, duration: 1s}}
 hosts: {{sim: {{}}, ctl: {{}}}}
 clock_host: sim
 components:
-  reference: {{type: components.reference:RecordedReference, params: {{source: nowhere.mcap}}, host: ctl}}
+  reference: {{type: components.reference.recorded:RecordedReference, params: {{source: nowhere.mcap}}, host: ctl}}
 """
     g = tmp_path / "g.yaml"
     g.write_text(text)

@@ -6,13 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from components.control import (
+from components.control.controllers_math import (
     PID,
     PID_PAPER_LATERAL,
     PID_PAPER_LONGITUDINAL,
-    PID_RETUNED_LATERAL,
-    PID_RETUNED_LONGITUDINAL,
-    PID_SLOW_LATERAL,
     BicycleParams,
     FlatnessGains,
     bicycle3dof_derivative,
@@ -24,16 +21,12 @@ from components.control import (
     from_command_units,
     ip_control,
     ipd_control,
-    lateral_pid_spectral_radius,
-    p_only_lateral_is_unstable,
     path_errors,
-    pid_stable_on_bicycle,
-    pole_placement_pid,
-    pole_placement_speed_pid,
     to_command_units,
     wrap_angle,
 )
-from components.estimation import RecursiveFEstimator
+from components.control.tuning import PID_RETUNED_LATERAL, PID_RETUNED_LONGITUDINAL, PID_SLOW_LATERAL, lateral_pid_spectral_radius, p_only_lateral_is_unstable, pid_stable_on_bicycle, pole_placement_pid, pole_placement_speed_pid
+from components.control.estimator_math import RecursiveFEstimator
 
 TS = 0.005
 
@@ -453,7 +446,7 @@ def test_window_trade_off_lag_against_noise():
     # fast as the estimator's noise gain, 2.7e3 -> 534 from N = 5 to N = 20 ... )
     chatter = [_ipd_noisy(t, 0.01)[1] for t in taus]
     assert all(a > b for a, b in zip(chatter, chatter[1:]))
-    from components.estimation import noise_gain
+    from components.control.estimator_math import noise_gain
     assert chatter[0] / chatter[2] > 0.8 * noise_gain(0.025, TS, 2) / noise_gain(0.1, TS, 2)
 
 
@@ -497,7 +490,7 @@ def _systems(rng, n):
 
 
 def test_solve2_is_np_linalg_solve_bit_for_bit():
-    from components.control import SOLVE2_EXACT, solve2
+    from components.control.controllers_math import solve2, solve2_exact
     rng = np.random.default_rng(8)
     for a, b in _systems(rng, 5000):
         want = np.linalg.solve(np.array(a).reshape(2, 2), np.array(b))
@@ -510,7 +503,7 @@ def test_solve2_is_np_linalg_solve_bit_for_bit():
     x = solve2(float("nan"), 1.0, 2.0, 3.0, 1.0, 1.0)
     want = np.linalg.solve(np.array([[np.nan, 1.0], [2.0, 3.0]]), np.array([1.0, 1.0]))
     assert np.array_equal(np.array(x), want, equal_nan=True)
-    assert isinstance(SOLVE2_EXACT, bool)
+    assert isinstance(solve2_exact(), bool)
 
 
 def _old_flatness_control(vx, vy, r, z1_ref, dz1_ref, z2_ref, dz2_ref, ddz2_ref, int_e1, int_e2, gains, p):
@@ -542,7 +535,7 @@ def test_flatness_control_is_the_numpy_form_bit_for_bit():
 class _OldPID(PID):
     def step(self, e, de=None):
         """The PID step before its locals were hoisted (reference)."""
-        from components.control import saturate
+        from components.control.controllers_math import saturate
         ts, tf = self.ts, self.tf
         if de is not None:
             self.deriv = (tf * self.deriv + ts * self.kd * de) / (tf + ts)

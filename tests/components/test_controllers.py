@@ -13,27 +13,26 @@ import pytest
 from dataflow import ParamError, Sample
 from dataflow.testing import Harness
 
-from components import vehicle_model as vm
-from components.control import (
+from components.plant import vehicle_math as vm
+from components.control.controllers_math import (
     BicycleParams,
-    PID_RETUNED_LATERAL,
-    PID_RETUNED_LONGITUDINAL,
     bicycle3dof_derivative,
     ipd_control,
 )
-from components.controllers import (
+from components.control.tuning import PID_RETUNED_LATERAL, PID_RETUNED_LONGITUDINAL
+from components.control.controllers import (
     FlatnessController,
     MFCLongitudinal,
     ModelFreeController,
     PIDController,
 )
-from components.driver import ReferenceDriver, pure_pursuit_steer
-from components.estimation import held_input_integral
-from components.estimator import AlgebraicEstimator
+from components.reference.driver import ReferenceDriver, pure_pursuit_steer
+from components.control.estimator_math import held_input_integral
+from components.control.estimator import AlgebraicEstimator
 from components.msgs import Command, VehicleState
 from components.msgs import FEstimate, Reference
-from components.reference import reference_from_states
-from components.track import test_track as make_track
+from components.reference.recorded_math import reference_from_states
+from components.reference.track import test_track as make_track
 
 TS = 0.005
 DEG = math.pi / 180.0
@@ -382,7 +381,7 @@ class _RefTracker:
         self.lim, self.prev = lim, None
 
     def out(self, u1, u2, err, m, d, **diag):
-        from components.control import saturate, to_command_units
+        from components.control.controllers_math import saturate, to_command_units
         from components.msgs import Tracking
         lim = self.lim
         t = saturate(u1, lim.torque_min, lim.torque_max)
@@ -411,8 +410,8 @@ def _same(out, ref):
 def test_estimator_and_mfc_steps_are_the_control_laws_bit_for_bit(params):
     from collections import deque
 
-    from components.control import errors_of, from_command_units, ip_control
-    from components.estimation import RecursiveFEstimator
+    from components.control.controllers_math import errors_of, from_command_units, ip_control
+    from components.control.estimator_math import RecursiveFEstimator
     alpha2 = params.get("lateral", {}).get("alpha", 1.95)
     est_p = {"alpha_lat": alpha2, "input_delay_long": 1, "input_delay_lat": 2}
     he = Harness(AlgebraicEstimator, params=est_p)
@@ -447,7 +446,7 @@ def test_estimator_and_mfc_steps_are_the_control_laws_bit_for_bit(params):
 @pytest.mark.parametrize("params", [{}, {"lateral": {"derivative": "kinematic", "antiwindup": "backcalc"},
                                          "longitudinal": {"antiwindup": "none"}}])
 def test_pid_controller_step_is_the_control_law_bit_for_bit(params):
-    from components.control import PID, errors_of
+    from components.control.controllers_math import PID, errors_of
     h = Harness(PIDController, params=params)
     p = h.component.params
     lo, la, lim = p.longitudinal, p.lateral, p.limits
@@ -467,7 +466,7 @@ def test_pid_controller_step_is_the_control_law_bit_for_bit(params):
 @pytest.mark.parametrize("params", [{}, {"position": {"kp": 0.0, "kd": 0.0}, "v_min": 5.0,
                                          "limits": {"torque_rate_max": 0.0}}])
 def test_flatness_controller_step_is_the_control_law_bit_for_bit(params):
-    from components.control import DEG_PER_RAD, NM_PER_KNM, errors_of, flat_outputs, flatness_control
+    from components.control.controllers_math import DEG_PER_RAD, NM_PER_KNM, errors_of, flat_outputs, flatness_control
     h = Harness(FlatnessController, params=params)
     c = h.component
     p, bp, gains = c.params, c.bp, c.gains

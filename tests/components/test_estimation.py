@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from components.estimation import (
+from components.control.estimator_math import (
     RecursiveFEstimator,
     continuous_f_estimate,
     estimator_weights,
@@ -306,7 +306,7 @@ def test_recursive_is_bit_identical_to_the_numpy_formulation(nu, tau, every):
 def test_fma_rounds_once():
     from fractions import Fraction
 
-    from components.estimation import fma
+    from components.control.estimator_math import fma
     rng = np.random.default_rng(4)
     for a, b, c in rng.standard_normal((2000, 3)) * 10.0 ** rng.integers(-5, 6, (2000, 3)):
         a, b, c = float(a), float(b), float(c)
@@ -316,7 +316,8 @@ def test_fma_rounds_once():
 
 
 def test_dot_mode_reproduces_np_dot():
-    from components.estimation import DOT_MODE, _dot_kernel
+    from components.control.estimator_math import _dot_kernel, dot_mode
+    DOT_MODE = dot_mode()
     if DOT_MODE == 2:
         pytest.skip("np.dot is neither a fused nor a plain sequential sum here: the kernel defers to it")
     rng = np.random.default_rng(9)

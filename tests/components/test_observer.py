@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from components.msgs import Command, VehicleState
-from components.observer import NOISE_GROUPS
-from components.observer import Observer
-from components.vehicle import Vehicle10DoF
+from components.sensors.observer import NOISE_GROUPS
+from components.sensors.observer import Observer
+from components.plant.vehicle import Vehicle10DoF
 from dataflow import ParamError
 from dataflow.testing import Harness
 
@@ -194,12 +194,12 @@ clock: {period: 5ms, duration: 1s}
 events:
   - {name: stuck, at: 0.5s, set: {observer.frozen: true}}
 components:
-  driver: {type: components.driver:ReferenceDriver, inputs: {state: vehicle/state}}
+  driver: {type: components.reference.driver:ReferenceDriver, inputs: {state: vehicle/state}}
   vehicle:
-    type: components.vehicle:Vehicle10DoF
+    type: components.plant.vehicle:Vehicle10DoF
     params: {vx0: 23.422026814797103}
     inputs: {command: {from: driver/command, delay: 1}}
-  observer: {type: components.observer:Observer, inputs: {truth: vehicle/state}}
+  observer: {type: components.sensors.observer:Observer, inputs: {truth: vehicle/state}}
 """, file="fault.yaml")
     log = tmp_path / "f.mcap"
     assert run_single(g, record_path=log, progress=False).status == "completed"

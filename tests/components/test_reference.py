@@ -7,7 +7,7 @@ import pytest
 from scipy.special import fresnel
 
 from components.msgs import Reference
-from components.reference import rebuild_reference
+from components.reference.recorded_math import rebuild_reference
 
 TS = 0.005
 
@@ -126,7 +126,7 @@ def _write_drive(path, topic="vehicle/state", R=50.0, V=20.0, T=3.0):
 def test_recorded_reference_component(tmp_path):
     from dataflow.testing import Harness
 
-    from components.reference import RecordedReference
+    from components.reference.recorded import RecordedReference
 
     log = tmp_path / "drive.mcap"
     R, V = 50.0, 20.0
@@ -156,7 +156,7 @@ def test_recorded_reference_component(tmp_path):
 def test_recorded_reference_errors(tmp_path):
     from dataflow.testing import Harness
 
-    from components.reference import RecordedReference
+    from components.reference.recorded import RecordedReference
 
     from dataflow import ParamError
     with pytest.raises(ParamError, match=f"^no such file: {tmp_path / 'none.mcap'}$"):   # an InputFile: checked when built

@@ -12,7 +12,7 @@ from dataflow.graph import load_graph
 from dataflow.log import iter_samples, read_metadata
 from dataflow.single import run_single
 
-from components.report import LOST_LATERAL_M, report
+from components.analysis.report import LOST_LATERAL_M, report
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 KEYS = {"log", "controller", "mu", "vx_pct", "yaw_pct", "lat_pct", "vx_abs_kmh", "yaw_abs_deg",

@@ -6,10 +6,10 @@ import pathlib
 import numpy as np
 import pytest
 
-from components.beacons import Beacons, SpeedLimit
+from components.reference.beacons import Beacons, SpeedLimit
 from components.msgs import VehicleState
-from components.planner import SpeedPlanner
-from components.track import G, load_track
+from components.reference.planner import SpeedPlanner
+from components.reference.track import G, load_track
 from dataflow.testing import Harness
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -150,7 +150,7 @@ def test_a_beacon_heard_in_time_caps_the_speed_over_its_zone(track):
 
 
 def test_every_level2_experiment_case_is_a_valid_graph():
-    from components.experiments_level2 import GRAPH, cases, graph_text
+    from components.analysis.experiments_level2 import GRAPH, cases, graph_text
     from dataflow.graph import parse_graph
     todo = cases({"main", "faults", "events"})
     assert len(todo) == 18 + 2 * 4 * 8 + 3
@@ -168,7 +168,7 @@ def test_every_level2_experiment_case_is_a_valid_graph():
 
 
 def test_geometry_car_puts_the_path_point_at_the_car_so_e_y_is_the_cross_track_error(track):
-    from components.control import errors_of
+    from components.control.controllers_math import errors_of
     h = Harness(SpeedPlanner, {"track": str(SATORY), "v0": 20.0, "s0": 440.0, "geometry": "car"})
     # the car lags the desired point by 10 m in the 25 m bend (s 435-464), 0.3 m left of the path
     s_car = 440.0 - 10.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.special import fresnel
 
-from components.track import (
+from components.reference.track import (
     G,
     VARIANTS,
     Track,

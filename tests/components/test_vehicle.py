@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from components import vehicle_model as vm
+from components.plant import vehicle_math as vm
 from components.msgs import Command, VehicleState
-from components.vehicle import Vehicle10DoF
+from components.plant.vehicle import Vehicle10DoF
 from dataflow import ParamError, Sample
 from dataflow.testing import Harness
 

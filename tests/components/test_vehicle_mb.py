@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from components import vehicle_mb_model as mm
-from components import vehicle_model as vm
+from components.plant import multibody_math as mm
+from components.plant import vehicle_math as vm
 from components.msgs import Command, VehicleState
-from components.vehicle import Vehicle10DoF
-from components.vehicle_mb import VehicleMB
+from components.plant.vehicle import Vehicle10DoF
+from components.plant.multibody import VehicleMB
 from dataflow import Component, Output, ParamError
 from dataflow.testing import Harness
 
@@ -530,7 +530,7 @@ def test_a_graph_event_changes_mu_and_mass(tmp_path):
             type: tests.components.test_vehicle_mb:HoldCommand
             params: {torque: 300.0, steer: 0.02}
           vehicle:
-            type: components.vehicle_mb:VehicleMB
+            type: components.plant.multibody:VehicleMB
             params: {vx0: 15.0}
             inputs: {command: {from: driver/command, delay: 1}}
         """)

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from components import vehicle_model as vm
-from components.vehicle_model import (N_OUT, NX, VehicleParams, initial_state,
+from components.plant import vehicle_math as vm
+from components.plant.vehicle_math import (N_OUT, NX, VehicleParams, initial_state,
                                       linear_understeer_gradient, outputs_of, params_array,
                                       vehicle_derivative, vehicle_outputs, vehicle_step)
 

@@ -3,11 +3,11 @@ time along a known track, from the friction it is told about, the road-side beac
 obstacles announced by events (the paper's pro-SiVIC stage generates its reference this way).
 
     reference:
-      type: components.planner:SpeedPlanner
+      type: components.reference.planner:SpeedPlanner
       params: {track: ../data/satory_routiere.yaml, mu: 0.5, v0: 15.0}
       inputs: {limits: beacons/limit}
 
-It publishes the same :class:`components.reference.Reference` as the recorded reference, so every
+It publishes the same :class:`components.msgs.Reference` as the recorded reference, so every
 controller runs on it unchanged.  The desired point moves along the track's centre line: at tick
 k it is at arc length s_k with speed v_k, and
 
@@ -52,7 +52,7 @@ from typing import Literal
 
 from dataflow import Component, Input, InputFile, Output
 
-from .msgs import Reference, SpeedLimit, VehicleState
+from ..msgs import Reference, SpeedLimit, VehicleState
 from .track import G, load_track
 
 __all__ = ["SpeedPlanner"]
@@ -63,7 +63,7 @@ class SpeedPlanner(Component):
 
     @dataclass(frozen=True)
     class Params:
-        track: InputFile             # the track file (components.track.load_track)
+        track: InputFile             # the track file (components.reference.track.load_track)
         mu: float = 1.0              # [-] the friction the planner is told about
         grip: float = 0.5            # [-] lateral demand / (mu g)
         brake_grip: float = 0.4      # [-] planned braking / (mu g), capped by the track's ax_brake
@@ -79,7 +79,7 @@ class SpeedPlanner(Component):
         catch_up: float = 5.0        # [1/s] extra braking per m/s above the envelope
         # the lateral-speed reference of a linear bicycle in steady cornering (for the flatness
         # controller's z2 = m L_f V_y - I_z r); the defaults are that controller's nominal car
-        # (components.controllers.FlatVehicle); sideslip: false gives V_y = 0
+        # (components.control.controllers.FlatVehicle); sideslip: false gives V_y = 0
         sideslip: bool = True
         nominal_mass: float = 1600.0   # [kg]
         nominal_lf: float = 1.10       # [m]

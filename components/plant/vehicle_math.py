@@ -86,7 +86,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 __all__ = [
     "VehicleParams", "params_array", "initial_state", "vehicle_derivative", "vehicle_step",
@@ -553,7 +553,7 @@ def outputs_of(x, p):
 
 
 @njit(cache=True)
-def _limit(cmd, prev, lo, hi, rate_dt):
+def actuator_limit(cmd, prev, lo, hi, rate_dt):
     if cmd > hi:
         cmd = hi
     elif cmd < lo:
@@ -585,8 +585,8 @@ def vehicle_step(x, u, p, dt, substeps):
     none = np.empty(0)
     dmax = p[P_DMAX]
     for _ in range(n):
-        y[ITORQUE] = _limit(u[UT], y[ITORQUE], p[P_TMIN], p[P_TMAX], p[P_TRATE] * hs)
-        y[IDELTA] = _limit(u[UD], y[IDELTA], -dmax, dmax, p[P_DRATE] * hs)
+        y[ITORQUE] = actuator_limit(u[UT], y[ITORQUE], p[P_TMIN], p[P_TMAX], p[P_TRATE] * hs)
+        y[IDELTA] = actuator_limit(u[UD], y[IDELTA], -dmax, dmax, p[P_DRATE] * hs)
         ua[UT] = y[ITORQUE]
         ua[UD] = y[IDELTA]
         _eval(y, ua, p, k1, none)

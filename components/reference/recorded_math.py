@@ -1,5 +1,6 @@
 """The desired trajectory rebuilt from a recorded drive, as the paper does (section "Lateral
-deviation calculation", eqs. 'corbure' and 'Model_trajectory'), and its component.
+deviation calculation", eqs. 'corbure' and 'Model_trajectory') (pure math; the component
+is :mod:`components.reference.recorded`).
 
     s = int V_x dt,  rho_d = a_y / V_x^2,  psi_d = psi_0 + int rho_d ds,
     x_d = x_0 + int cos(psi_d) ds,  y_d = y_0 + int sin(psi_d) ds,
@@ -19,18 +20,14 @@ differences when ``deriv_window`` < 5.
 from __future__ import annotations
 
 import math
-import pathlib
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
-from dataflow import Component, InputFile, Output
+from ..msgs import Reference
+from ..signal_math import savgol_filter
 
-from .msgs import Reference
-
-__all__ = ["ReferenceTrajectory", "rebuild_reference", "reference_from_states",
-           "RecordedReference"]
+__all__ = ["ReferenceTrajectory", "rebuild_reference", "reference_from_states"]
 
 
 _SIGNALS = [f for f in Reference.fields if f != "valid"]
@@ -41,7 +38,7 @@ def _deriv(y: np.ndarray, dt: float, order: int, window: int) -> np.ndarray:
         return np.zeros_like(y)
     if window >= 5 and len(y) >= window:
         w = window if window % 2 == 1 else window + 1
-        return savgol_filter(y, w, 3, deriv=order, delta=dt, mode="interp")
+        return savgol_filter(y, w, 3, deriv=order, delta=dt)
     d = np.gradient(y, dt)
     return d if order == 1 else np.gradient(d, dt)
 
@@ -166,45 +163,3 @@ def reference_from_states(samples, *, origin: str = "recorded", deriv_window: in
         t, col("vx"), col("ay"), x0=x0, y0=y0, psi0=psi0, ax=col("ax"), vy=col("vy"),
         r=col("yaw_rate"), x_rec=col("x"), y_rec=col("y"), yaw_rec=col("yaw"),
         torque_rec=col("torque"), steer_rec=col("steer"), deriv_window=deriv_window, lead=lead)
-
-
-class RecordedReference(Component):
-    """Publishes the desired trajectory rebuilt from a recorded drive, by time (``target``).
-
-    The recorded topic holds ``VehicleState`` samples (the observer's or the vehicle's state of
-    the "actual drive"); the reference time is ``now - time_offset`` on the recording's clock.
-    Outside the recording the values are held and ``valid`` is False.
-    """
-
-    @dataclass(frozen=True)
-    class Params:
-        source: InputFile  # MCAP log of the recorded drive (relative to the graph file)
-        topic: str = "vehicle/state"
-        time_offset: float = 0.0  # [s]
-        origin: str = "recorded"  # "recorded" | "zero" (see reference_from_states)
-        deriv_window: int = 9  # [samples] Savitzky-Golay window of the derivatives
-        # [s] preview of the speed feed-forward ``dv_lead`` (only that field): a command computed
-        # at t acts over [t + Ts, t + 2 Ts] (the delay-1 edge and the plant's publish-then-step),
-        # so the acceleration it can produce is the recording's at about t + 1.5 Ts.
-        lead: float = 0.0
-
-        def __post_init__(self):
-            if self.origin not in ("recorded", "zero"):
-                raise ValueError(f"origin must be 'recorded' or 'zero', got {self.origin!r}")
-
-    target = Output(Reference)
-
-    def setup(self) -> None:
-        from dataflow import read_topic
-
-        p = self.params
-        if not pathlib.Path(p.source).exists():
-            raise FileNotFoundError(f"{self.name}: recorded drive not found: {p.source}")
-        samples = read_topic(p.source, p.topic)
-        if not samples:
-            raise ValueError(f"{self.name}: no samples on topic {p.topic!r} in {p.source}")
-        self.traj = reference_from_states(samples, origin=p.origin, deriv_window=p.deriv_window,
-                                          lead=p.lead)
-
-    def step(self, now, inputs):
-        return {"target": Reference(**self.traj.at(now * 1e-9 - self.params.time_offset))}

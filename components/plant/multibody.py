@@ -1,8 +1,8 @@
 """The CommonRoad multi-body plant behind the ports of ``vehicle`` (the paper's second simulation
-level; a thin adapter over ``components.vehicle_mb_model``).
+level; a thin adapter over ``components.plant.multibody_math``).
 
     vehicle:
-      type: components.vehicle_mb:VehicleMB
+      type: components.plant.multibody:VehicleMB
       params: {mu: 0.7, vx0: 20.0, vehicle_set: 2, mass: 1600.0}
       inputs:
         command: {from: controller/command, delay: 1}
@@ -11,7 +11,7 @@ The model is commonroad-vehicle-models' ``vehicle_dynamics_mb`` (BSD-3-Clause, T
 states: sprung mass with roll, pitch, heave and lateral motion, two unsprung axles with roll,
 heave and lateral motion, compliant joints, four wheel spins; PAC2002 tires with combined slip
 and camber), transcribed to numba and checked against the library (see the model module for the
-license, the frames and the quirks).  Timing as ``components.vehicle:Vehicle10DoF``: each tick at
+license, the frames and the quirks).  Timing as ``components.plant.vehicle:Vehicle10DoF``: each tick at
 ``now`` the component publishes the state *at* ``now``, then advances the plant to
 ``now + period`` with the command it holds (``latest``; zero before the first one).
 
@@ -51,10 +51,10 @@ import numpy as np
 
 from dataflow import Component, Input, Output
 
-from . import vehicle_mb_model as mm
-from .msgs import Command, VehicleState
+from . import multibody_math as mm
+from ..msgs import Command, VehicleState
 from .vehicle import check_substeps
-from .vehicle_model import OUTPUT_FIELDS
+from .vehicle_math import OUTPUT_FIELDS
 
 __all__ = ["VehicleMB"]
 

@@ -1,6 +1,6 @@
 """The reference driver: pure pursuit on the test track plus a speed PI on its profile.
 
-It drives the nominal plant around :func:`components.track.test_track` at mu = 1 to record the
+It drives the nominal plant around :func:`components.reference.track.test_track` at mu = 1 to record the
 "actual drive" that stands in for the paper's recorded Peugeot 406 data; the reference generator
 then rebuilds the desired trajectory from that recording.
 
@@ -24,8 +24,8 @@ from typing import Literal
 
 from dataflow import Component, Input, InputFile, Output
 
-from .control import saturate, wrap_angle
-from .msgs import Command, VehicleState
+from ..control.controllers_math import saturate, wrap_angle
+from ..msgs import Command, VehicleState
 from .track import G, test_track
 
 __all__ = ["ReferenceDriver", "pure_pursuit_steer"]
@@ -49,7 +49,7 @@ class ReferenceDriver(Component):
     @dataclass(frozen=True)
     class Params:
         variant: Literal["normal", "hard"] = "normal"  # track speed profile (0.45 g / 0.8 g)
-        track: InputFile | None = None  # a track file (components.track.load_track) instead
+        track: InputFile | None = None  # a track file (components.reference.track.load_track) instead
         lookahead_min: float = 6.0  # [m]
         lookahead_time: float = 0.5  # [s]
         preview_time: float = 0.3  # [s] speed-profile preview

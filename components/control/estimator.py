@@ -5,10 +5,10 @@ Ultra-local models (paper eqs. 'MFC_LLVC2_1' and 'MFC_LLVC2_2'), in the controll
     dz1  = F1 + alpha1 u1,   z1 = V_x [m/s],  u1 = wheel torque [kN.m]
     ddz2 = F2 + alpha2 u2,   z2 = e_y [m],    u2 = road-wheel angle [deg]
 
-The math is :class:`components.estimation.RecursiveFEstimator` (exact for zero-order-held inputs;
+The math is :class:`components.control.estimator_math.RecursiveFEstimator` (exact for zero-order-held inputs;
 window tau -> N = round(tau / Ts) samples).  Per tick k the estimator takes z_k from the measured
 state and the desired reference (e_y is computed exactly as the controller does: the same
-float operations as :func:`components.control.path_errors`), and the input held over
+float operations as :func:`components.control.controllers_math.path_errors`), and the input held over
 [t_{k-1}, t_k]:
 
 - ``input_source: command`` (default): the controller's command that arrives here over a delay-1
@@ -38,9 +38,9 @@ from typing import Literal
 
 from dataflow import Component, Input, Output
 
-from .control import DEG_PER_RAD, NM_PER_KNM, lateral_error
-from .estimation import RecursiveFEstimator
-from .msgs import Command, FEstimate, Reference, VehicleState
+from .controllers_math import DEG_PER_RAD, NM_PER_KNM, lateral_error
+from .estimator_math import RecursiveFEstimator
+from ..msgs import Command, FEstimate, Reference, VehicleState
 
 __all__ = ["AlgebraicEstimator"]
 

@@ -24,7 +24,7 @@ Discrete form used here, exact for zero-order-held inputs (no trapezoid leak of 
     F_est_k = sum_{j=0..N} c_j w_{k-N+j}
 
 with c the Savitzky-Golay weights of derivative nu, polynomial order nu, at the window centre
-(``scipy.signal.savgol_coeffs(N + 1, nu, deriv=nu, delta=Ts, use='dot')``), N = round(tau / Ts).
+(``savgol_coeffs(N + 1, nu, deriv=nu, delta=Ts, use="dot")`` of :mod:`components.signal_math`, the floats of scipy.signal's), N = round(tau / Ts).
 Because w^(nu) = F exactly between samples when F is constant, and the kernel is exact on
 polynomials of degree nu, F_est is exact for constant F and any held input.  The window at step k
 uses z_{k-N..k} and inputs up to u_{k-1}; u_k is computed from F_est_k afterwards.
@@ -36,9 +36,9 @@ Two implementations: :func:`f_estimate_batch` (reference, scipy) and :class:`Rec
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
-from numba.extending import intrinsic
-from scipy.signal import savgol_coeffs
+from ..jit import fma as _fma_intrinsic
+from ..jit import njit
+from ..signal_math import savgol_coeffs
 
 __all__ = [
     "window_samples",
@@ -49,7 +49,7 @@ __all__ = [
     "RecursiveFEstimator",
     "continuous_f_estimate",
     "fma",
-    "DOT_MODE",
+    "dot_mode",
 ]
 
 
@@ -172,22 +172,10 @@ def continuous_f_estimate(z_fun, u_fun, t: float, tau: float, alpha: float, nu: 
 # moment sums, is reproduced as what the BLAS does for such short vectors: a sequential sum of
 # products started at 0.0, with each product fused into the sum (an FMA) when the machine's
 # ddot kernel fuses them (OpenBLAS on AVX2/AVX-512 cores does).  Which of the two the local
-# np.dot does is checked at import on random vectors (:data:`DOT_MODE`); if neither matches,
+# np.dot does is checked once, on random vectors, when the first estimator is built
+# (:func:`dot_mode`); if neither matches,
 # the kernel hands the product back to np.dot.  The re-basing (every ``rebase_every`` steps)
 # stays in NumPy, exactly as before.
-
-
-@intrinsic
-def _fma_intrinsic(typingctx, a, b, c):
-    """a * b + c with one rounding (llvm.fma: the FMA instruction, or libm's exact fma)."""
-    if not all(isinstance(t, types.Float) for t in (a, b, c)):
-        return None
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return sig, codegen
 
 
 @njit("float64(float64, float64, float64)", cache=True)
@@ -225,8 +213,14 @@ def _probe_dot_mode() -> int:
     return 2
 
 
-#: How the hot path reproduces np.dot(a, S) on this machine (see :func:`_probe_dot_mode`).
-DOT_MODE = _probe_dot_mode()
+_DOT_MODE: list[int] = []
+
+
+def dot_mode() -> int:
+    """How the hot path reproduces np.dot(a, S) on this machine (probed once: see :func:`_probe_dot_mode`)."""
+    if not _DOT_MODE:
+        _DOT_MODE.append(_probe_dot_mode())
+    return _DOT_MODE[0]
 
 # state array of one estimator: scalars, then the ring buffer of w
 _P, _V, _W0, _S0, _S1, _S2, _A0, _A1, _A2 = range(9)
@@ -359,7 +353,7 @@ class RecursiveFEstimator:
         xo, xn, ts = self._x_old, self._x_new, self.ts
         st[_XO], st[_XN], st[_XO2], st[_XN2] = xo, xn, xo * xo, xn * xn
         st[_ALPHA], st[_TS], st[_HTS2] = self.alpha, ts, 0.5 * ts * ts
-        st[_NU], st[_N], st[_EVERY], st[_DOT] = nu, n, self.rebase_every, DOT_MODE
+        st[_NU], st[_N], st[_EVERY], st[_DOT] = nu, n, self.rebase_every, dot_mode()
         self._st = st
         self._buf = st[_BUF:]  # w values, ring (a view of the state)
         self._s = st[_S0:_S0 + nu + 1]  # the moment sums (a view of the state)

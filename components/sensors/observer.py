@@ -1,7 +1,7 @@
 """pro-SiVIC's observer sensor: the vehicle state as measured, with optional imperfections.
 
     observer:
-      type: components.observer:Observer
+      type: components.sensors.observer:Observer
       params: {noise: {position: 0.01, rate: 0.001}, bias: {angle: 0.002}, dropout: 0.01, latency: 2}
       inputs: {truth: vehicle/state}
 
@@ -48,7 +48,7 @@ import numpy as np
 
 from dataflow import Component, Input, Output, Sample
 
-from .msgs import VehicleState
+from ..msgs import VehicleState
 
 __all__ = ["Observer", "Groups", "NOISE_GROUPS"]
 

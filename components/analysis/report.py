@@ -1,6 +1,6 @@
 """The paper's report of SIL runs: ``dataflow report LOG [LOG ...] [--out DIR] [--json]``.
 
-For each log of ``graphs/sil*.yaml`` (the graph's ``report: components.report:report``):
+For each log of ``graphs/sil*.yaml`` (the graph's ``report: components.analysis.report:report``):
 
 - the paper's normalized error (eq. 'norma_errors'), maximised over the run::
 
@@ -524,9 +524,9 @@ def report(logs: list[pathlib.Path], out: pathlib.Path | None = None, as_json: b
     return 0
 
 
-def _main(argv: list[str] | None = None) -> int:  # python -m components.report LOG ...
+def _main(argv: list[str] | None = None) -> int:  # python -m components.analysis.report LOG ...
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m components.report")
+    ap = argparse.ArgumentParser(prog="python -m components.analysis.report")
     ap.add_argument("logs", nargs="+")
     ap.add_argument("--out")
     ap.add_argument("--json", action="store_true")

@@ -1,6 +1,6 @@
 """The second simulation level's cases of ``docs/results.md``, run, tabulated and plotted::
 
-    python -m components.experiments_level2 [--out logs/level2] [--jobs 2] [--only main,faults,events]
+    python -m components.analysis.experiments_level2 [--out logs/level2] [--jobs 2] [--only main,faults,events]
                                             [--figures docs/figures]
 
 Every case is ``graphs/sil_level2.yaml`` (the CommonRoad multi-body car on the Satory-like road,
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 GRAPH = ROOT / "graphs" / "sil_level2.yaml"
 EVENTS_GRAPH = ROOT / "graphs" / "sil_level2_events.yaml"
 MUS = (1.0, 0.5, 0.3)
@@ -46,11 +46,11 @@ RECORDED_DURATION = 188
 SHARP_RADIUS = 30.0
 
 CONTROLLERS = {
-    "mfc": None,   # the graph's own (components.controllers:ModelFreeController, with the estimator)
-    "pid": {"type": "components.controllers:PIDController"},
-    "flat": {"type": "components.controllers:FlatnessController"},
+    "mfc": None,   # the graph's own (components.control.controllers:ModelFreeController, with the estimator)
+    "pid": {"type": "components.control.controllers:PIDController"},
+    "flat": {"type": "components.control.controllers:FlatnessController"},
     # level 1's noise-robust PID variant: the lateral derivative from the measured velocities
-    "pid_kin": {"type": "components.controllers:PIDController", "params": {"lateral": {"derivative": "kinematic"}}},
+    "pid_kin": {"type": "components.control.controllers:PIDController", "params": {"lateral": {"derivative": "kinematic"}}},
 }
 FAULT_KINDS = ("pid", "pid_kin", "flat", "mfc")
 
@@ -102,7 +102,7 @@ def graph_text(case: Case) -> str:
             comps["reference"]["params"].update(mu=mu, v0=v0)
             data["clock"]["duration"] = f"{DURATION[('planner', mu)]}s"
         else:
-            comps["reference"] = {"type": "components.reference:RecordedReference",
+            comps["reference"] = {"type": "components.reference.recorded:RecordedReference",
                                   "params": {"source": "../data/satory_drive.mcap", "topic": "vehicle/state",
                                              "lead": 0.01},
                                   "process": "control"}
@@ -258,7 +258,7 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
     import matplotlib.pyplot as plt
 
     from .report import load_run
-    from .track import load_track
+    from ..reference.track import load_track
 
     figdir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -389,7 +389,7 @@ def make_figures(ms: list[dict], logdir: pathlib.Path, figdir: pathlib.Path, dpi
 def main(argv: list[str] | None = None) -> int:
     from .experiments import run_experiments
     # a run that stops (the multi-body car rolls over under a fault) is a result here, not an error
-    return run_experiments(argv, prog="python -m components.experiments_level2", doc=__doc__,
+    return run_experiments(argv, prog="python -m components.analysis.experiments_level2", doc=__doc__,
                            default_out="logs/level2", groups_all=("main", "faults", "events"),
                            cases=cases, run_case=run_case, tables=tables, make_figures=make_figures,
                            failed=lambda m: False)

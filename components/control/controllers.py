@@ -2,7 +2,7 @@
 
 All three read the measured state (``measured``: ``VehicleState``) and the desired trajectory
 (``desired``: ``Reference``), publish ``command`` (``Command``: torque [N.m], road-wheel angle
-[rad]) and a ``tracking`` diagnostics message.  The math is in :mod:`components.control`.
+[rad]) and a ``tracking`` diagnostics message.  The math is in :mod:`components.control.controllers_math`.
 
 Units inside the model-free and PID controllers: torque u1 in kN.m, road-wheel angle u2 in
 degrees (the paper's alpha 1.5 / 1.95 and PID gains stay meaningful: the plant's gains are about
@@ -18,12 +18,10 @@ from typing import Literal
 
 from dataflow import Component, Input, Output
 
-from .control import (
+from .controllers_math import (
     MFC_LATERAL,
     MFC_LONGITUDINAL,
     PID,
-    PID_RETUNED_LATERAL,
-    PID_RETUNED_LONGITUDINAL,
     BicycleParams,
     CommandLimiter,
     FlatnessGains,
@@ -37,7 +35,8 @@ from .control import (
     ip_control,
     ipd_control,
 )
-from .msgs import Command, FEstimate, Reference, Tracking, VehicleState
+from .tuning import PID_RETUNED_LATERAL, PID_RETUNED_LONGITUDINAL
+from ..msgs import Command, FEstimate, Reference, Tracking, VehicleState
 
 __all__ = ["ModelFreeController", "PIDController", "FlatnessController",
            "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral", "FlatVehicle",
@@ -142,7 +141,7 @@ class ModelFreeController(_Tracker):
         u1 = -(F1 - dV_x,d + Kp1 e1) / alpha1,        e1 = V_x - V_x,d          [kN.m]
         u2 = -(F2 - ddz2_d + Kp2 e2 + Kd2 de2) / alpha2, e2 = e_y (z2_d = 0)     [deg]
 
-    F1, F2 come from :class:`components.estimator.AlgebraicEstimator` (input ``f``, same tick);
+    F1, F2 come from :class:`components.control.estimator.AlgebraicEstimator` (input ``f``, same tick);
     until its windows are full, F = 0.  de2 is the kinematic rate of e_y from measured velocities.
     """
 
@@ -179,7 +178,7 @@ class ModelFreeController(_Tracker):
 class PIDLongitudinal:
     """Speed PID [kN.m per m/s ...], filtered derivative.  Defaults: the retuned baseline (Kp 7.111,
     Ki 21.334, Kd 0.1: double pole at -6 rad/s on V' = b u, see
-    ``components.control.PID_RETUNED_LONGITUDINAL``); the paper's (kp 1.51, ki 0.75, kd 0.52)
+    ``components.control.tuning.PID_RETUNED_LONGITUDINAL``); the paper's (kp 1.51, ki 0.75, kd 0.52)
     are stable and lag by about 5 km/h."""
 
     kp: float = PID_RETUNED_LONGITUDINAL["kp"]
@@ -196,7 +195,7 @@ class PIDLateral:
     Defaults: the retuned baseline (Kp 32.086, Ki 11.459, Kd 18.793: poles wn 5 rad/s, zeta 2
     and -0.5 rad/s on e'' = b u with b = 1.09 per degree, i.e. real poles -1.34 (the MFC's
     bandwidth), -18.7 and -0.5 rad/s; the lowest-gain zeta = 2 design stable on the linear bicycle
-    at 10-30 m/s with +-30 % cornering stiffness; see ``components.control.PID_RETUNED_LATERAL``);
+    at 10-30 m/s with +-30 % cornering stiffness; see ``components.control.tuning.PID_RETUNED_LATERAL``);
     derivative filter 20 ms.  The first retune
     (``PID_SLOW_LATERAL``: Kp 2.336, Ki 0.539, Kd 2.072) lets e_y reach 2 m.  The paper's gains
     (kp 0.95, ki 46, kd 0.36) are accepted and diverge (b Kp Kd < Ki).

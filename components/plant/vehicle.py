@@ -1,7 +1,7 @@
-"""The 10-DoF vehicle plant as a component (a thin adapter over ``components.vehicle_model``).
+"""The 10-DoF vehicle plant as a component (a thin adapter over ``components.plant.vehicle_math``).
 
     vehicle:
-      type: components.vehicle:Vehicle10DoF
+      type: components.plant.vehicle:Vehicle10DoF
       params: {mu: 0.7, substeps: 5, vx0: 20.0, vehicle: {mass: 1700.0, delta_max: 0.5}}
       inputs:
         command: {from: controller/command, delay: 1}
@@ -22,8 +22,8 @@ import numpy as np
 
 from dataflow import Component, Input, Output
 
-from . import vehicle_model as vm
-from .msgs import Command, VehicleState
+from . import vehicle_math as vm
+from ..msgs import Command, VehicleState
 
 __all__ = ["Vehicle10DoF"]
 

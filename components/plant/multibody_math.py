@@ -109,9 +109,9 @@ import functools
 import math
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
-from .vehicle_model import _limit  # the actuator's range and rate limit: level 1's, shared
+from .vehicle_math import actuator_limit  # the actuator's range and rate limit: level 1's, shared
 
 __all__ = [
     "library_params", "params_array", "initial_state", "static_attitude", "library_derivative", "mb_derivative",
@@ -816,7 +816,7 @@ def mb_step(x, torque_cmd, steer_cmd, p, dt, n):
     dmax = p[P_DMAX]
     drate = p[P_DRATE]
     for _ in range(n):
-        y[X_TORQUE] = _limit(torque_cmd, y[X_TORQUE], p[P_TMIN], p[P_TMAX], p[P_TRATE] * hs)
+        y[X_TORQUE] = actuator_limit(torque_cmd, y[X_TORQUE], p[P_TMIN], p[P_TMAX], p[P_TRATE] * hs)
         _wheel_torques(y[X_TORQUE], p, tq)
         target = steer_cmd
         if target > dmax:
@@ -849,7 +849,7 @@ def mb_step(x, torque_cmd, steer_cmd, p, dt, n):
 
 
 # ---------------------------------------------------------------------------------------------
-# Outputs in ISO 8855 (components.msgs.VehicleState field order, components.vehicle_model.OUTPUT_FIELDS)
+# Outputs in ISO 8855 (components.msgs.VehicleState field order, components.plant.vehicle_math.OUTPUT_FIELDS)
 # ---------------------------------------------------------------------------------------------
 N_OUT = 45
 

@@ -1,12 +1,12 @@
 """Every SIL case of ``docs/results.md``, run, tabulated and plotted with one command::
 
-    python -m components.experiments [--out logs/experiments] [--jobs 2] [--only main,hard,tau,sens]
+    python -m components.analysis.experiments [--out logs/experiments] [--jobs 2] [--only main,hard,tau,sens]
                                      [--figures docs/figures]
 
 Each case is one run of ``graphs/sil.yaml`` (MFC), ``graphs/sil_pid.yaml`` or
 ``graphs/sil_flat.yaml`` with ``--set`` overrides, through :func:`dataflow.runtime.run_single`,
 recorded to ``OUT/logs/<case>.mcap`` (so ``dataflow report`` reads any of them again).  The
-numbers come from :func:`components.report.metrics`; the tables go to ``OUT/tables.md``, every
+numbers come from :func:`components.analysis.report.metrics`; the tables go to ``OUT/tables.md``, every
 case's numbers to ``OUT/results.json``, the figures to ``--figures`` (default ``OUT/figures``).
 
 Groups:
@@ -33,7 +33,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 GRAPHS = {"mfc": ROOT / "graphs" / "sil.yaml", "pid": ROOT / "graphs" / "sil_pid.yaml",
           "flat": ROOT / "graphs" / "sil_flat.yaml"}
 #: The hard drive (profile 0.8 g, recorded peak 0.84 g, lap 48.5 s, start speed 30 m/s).
@@ -338,7 +338,7 @@ def run_experiments(argv, *, prog: str, doc: str, default_out: str, groups_all: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_experiments(argv, prog="python -m components.experiments", doc=__doc__,
+    return run_experiments(argv, prog="python -m components.analysis.experiments", doc=__doc__,
                            default_out="logs/experiments", groups_all=("main", "hard", "tau", "sens"),
                            cases=cases, run_case=run_case, tables=tables, make_figures=make_figures)
 

@@ -2,7 +2,7 @@
 vehicle in range.
 
     beacons:
-      type: components.beacons:Beacons
+      type: components.reference.beacons:Beacons
       params: {track: ../data/satory_routiere.yaml}
       inputs: {state: observer/state}
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from dataflow import Component, Input, InputFile, Output
 
-from .msgs import SpeedLimit, VehicleState
+from ..msgs import SpeedLimit, VehicleState
 
 __all__ = ["Beacons"]
 

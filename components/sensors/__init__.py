@@ -1,0 +1,2 @@
+"""Sensors: ``observer`` (``Observer``), pro-SiVIC's observer with noise, bias, drift, dropouts,
+latency and freezes."""
