@@ -2,7 +2,8 @@
 
 A worker (``python -m dataflow.worker``) and its parent (the supervisor, or a follower host) talk
 over the worker's stdin and stdout, one line at a time.  The parent sends the spec (one line of
-JSON), then ``stop {"status", "summary", "fail_tick"}`` when the run ends and ``final {"summary"}``
+JSON), then ``connect {"connect": [endpoints], "mode": "peer" | "client"}`` when it is the worker's
+turn to open its session, ``stop {"status", "summary", "fail_tick"}`` when the run ends and ``final {"summary"}``
 once every process has torn down; the end of the pipe tells the worker its parent is gone.  The
 worker says (see :mod:`dataflow.worker`)::
 
@@ -350,7 +351,8 @@ def worker_spec(graph: Any, proc: str, *, run_id: str, record_path: pathlib.Path
 
 def start_in_turn(children: Children, specs: dict[str, dict], *, sup_ep: str, mesh: bool,
                   deadline_ns: int, check: Callable[[], None], on_timeout: Callable[[Child], str]) -> None:
-    """Hand each worker its spec in turn: each picks its own free port, connects to the supervisor
+    """Hand every worker its spec (they build their components at once), then tell each in turn
+    where to connect: each picks its own free port, connects to the supervisor
     and (``mesh``) to every worker before it (one link a pair, and no two runs can ever fight over
     a port chosen for them), makes all its zenoh declarations, and only then says where it
     listens.  So the start-up declarations of two processes never overlap a connection between
@@ -360,11 +362,13 @@ def start_in_turn(children: Children, specs: dict[str, dict], *, sup_ep: str, me
     ``check()`` raises when the run must end (a worker's error, a death, a signal), and is called
     while waiting, with ``children.cv`` held; ``on_timeout(child)`` says why a worker is late."""
     from .runtime import RunError
+    for proc, spec in specs.items():   # all at once: they import and build their components in parallel
+        children.send_spec(proc, spec)
     endpoints: list[str] = []
-    for proc, spec in specs.items():
-        children.send_spec(proc, dict(spec, connect=[sup_ep] + (endpoints if mesh else []),
-                                      mode="peer" if mesh else "client"))
+    for proc in specs:                 # and connect one after another
         child = children[proc]
+        children.tell(child, "connect " + json.dumps({"connect": [sup_ep] + (endpoints if mesh else []),
+                                                      "mode": "peer" if mesh else "client"}))
         with children.cv:
             while child.endpoint is None:
                 check()

@@ -156,7 +156,7 @@ class Follower:
                           on_timeout=lambda c: f"host {self.host!r}: start timeout ({self.start_timeout:g} s): "
                                                f"{c.describe()} did not open its zenoh session")
         finally:
-            release(self.children, [p for p in self.local if self.children[p].endpoint is None])
+            release(self.children, [p for p in self.local if not self.children[p].has_spec])
 
     def _check(self) -> None:
         """Raise RunError when this host must give up (called with ``cv`` held); a local worker's

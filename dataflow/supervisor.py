@@ -234,12 +234,16 @@ class MultiRun:
             start_in_turn(self.children, specs, sup_ep=self.sup_ep, mesh=self.mesh, deadline_ns=deadline,
                           check=self.check, on_timeout=self._late_endpoint)
         finally:
-            release(self.children, [p for p in self.local if self.children[p].endpoint is None])
+            release(self.children, [p for p in self.local if not self.children[p].has_spec])
         self.ready_deadline = deadline
 
     def _late_endpoint(self, child: Child) -> str:
         where = self.children.where_stuck(child, self.run_id)
         self.children.kill(child, "it did not start")
+        if child.phase is not None:   # still setting its components up
+            name, phase = child.phase
+            return (f"start timeout ({self.start_timeout:g} s): component {name!r} (process {child.proc!r}, "
+                    f"pid {child.pid}) did not return from {phase}{where}")
         return (f"start timeout ({self.start_timeout:g} s): {child.describe()} did not open its zenoh "
                 f"session{where}")
 

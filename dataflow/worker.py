@@ -83,6 +83,8 @@ class Worker:
         self.reported = -1
         self.finished = threading.Event()  # stop, failure, SIGTERM or a lost supervisor
         self.final = threading.Event()     # the supervisor's last word (the summary to log)
+        self.connect_to = threading.Event()   # the parent said where to connect (its turn)
+        self.connect_info: dict = {}
         self.quiet = threading.Event()     # never set: a timed wait
         import queue as _queue
         self.q: _queue.SimpleQueue = _queue.SimpleQueue()
@@ -104,7 +106,11 @@ class Worker:
 
     # ----- zenoh wiring ------------------------------------------------------------------------
     def open(self) -> None:
-        s = self.spec
+        """Open the session where the parent says (its ``connect`` line), and declare."""
+        while not self.connect_to.wait(0.05):
+            if self.finished.is_set():
+                return
+        s = dict(self.spec, **self.connect_info)
         # on a host with a zenoh config file (TLS, user/password authentication), every session of
         # that host uses it: the host's router then accepts its own workers as it accepts the others
         cfg = None
@@ -244,7 +250,10 @@ class Worker:
                 msg = json.loads(rest) if rest else {}
             except ValueError:
                 continue
-            if kind == "stop":
+            if kind == "connect":
+                self.connect_info = msg
+                self.connect_to.set()
+            elif kind == "stop":
                 self._on_stop(msg)
             elif kind == "final":
                 self.final_summary = msg.get("summary")
@@ -347,12 +356,15 @@ class Worker:
                 return
 
     def body(self) -> None:
-        """Open the session, declare, set the components up, and say ``ready`` once every
-        component of the graph is seen (the body thread)."""
+        """Set the components up (while the other workers start), open the session when the
+        parent says, declare, and say ``ready`` once every component of the graph is seen (the
+        body thread)."""
         self.say(f"thread {threading.get_ident()}")
         try:
+            start_components(self.nodes, self.set_up, self.ex, on_phase=lambda n, ph: self.say(f"phase {n} {ph}"))
+            self.say("started")
             # Every declaration of this process, in one go, before it says where it listens: the
-            # supervisor starts the next worker (which dials this one) only then, so no zenoh
+            # supervisor lets the next worker (which dials this one) connect only then, so no zenoh
             # declaration here overlaps another process's connection to this one.
             self.open()
             if self.finished.is_set():   # the run ended before this worker was up
@@ -368,9 +380,6 @@ class Worker:
             self.say(f"endpoint {self.endpoint}")
             if DISPATCH == "queue":
                 self._thread.start()
-            # set-up runs while the other workers start
-            start_components(self.nodes, self.set_up, self.ex, on_phase=lambda n, ph: self.say(f"phase {n} {ph}"))
-            self.say("started")
             self._await_everyone(seen)
         except RunError as exc:
             self.fail(exc.component, str(exc))
@@ -395,7 +404,7 @@ class Worker:
         # ready: told to the supervisor on the pipe (a declaration now would race the other
         # workers' own); a client behind a router also says it with a token, for the clock
         # host on another machine
-        if self.spec.get("mode") == "client":
+        if self.connect_info.get("mode") == "client":
             self._declared.append(self.session.liveliness().declare_token(ready_key(self.run_id, self.process)))
         self.say("ready")
 
