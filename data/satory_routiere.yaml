@@ -3,7 +3,7 @@
 # Not the real circuit's geometry (not published): a closed road of the same length and character,
 # 12 corners of radius 22-300 m (four below 30 m), clothoid entries and exits, straights of 84-467 m.
 # Read by components.reference.track.load_track; the two closing straights (after the 22 m and 80 m corners)
-# were solved so that the circuit closes in position to below a millimetre (tests/test_satory.py).
+# were solved so that the circuit closes in position to below a millimetre (tests/components/reference/test_satory.py).
 # Angles in degrees (+ left), lengths and radii in metres.
 name: satory-routiere
 closed: true

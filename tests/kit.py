@@ -1,10 +1,50 @@
-"""Small components for the runtime's tests."""
+"""The tests' shared kit: small components (a source, a gain, components that fail on purpose)
+and helpers (the project root, the logs' messages, a worker's child processes, bounded waits)."""
 
 from __future__ import annotations
 
+import os
+import pathlib
+import threading
+import time
 from dataclasses import dataclass
 
 from dataflow import Component, Input, Message, Output, Sample
+
+#: the project's root folder, and an environment whose Python finds this checkout first
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+
+
+def log_messages(path, topics=None) -> list[tuple]:
+    """(topic, log_time, publish_time, sequence, data) of every message of a log, in time order."""
+    from dataflow.log import raw_messages
+    return [(t, m.log_time, m.publish_time, m.sequence, m.data) for t, _, m in raw_messages(path, topics)]
+
+
+def children(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of the processes whose parent is ``pid``."""
+    out = []
+    for d in pathlib.Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                if ppid == pid:
+                    out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+def wait_for(cond, timeout: float = 30.0, step: float = 0.02):
+    """The first true value of ``cond()``, polled every ``step`` s for ``timeout`` s at most."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:   # bounded: polls a condition, it does not wait for a fixed time
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError("condition not met in time")
 
 
 class Num(Message):
@@ -105,3 +145,64 @@ class WrongOutput(Component):
 
     def step(self, now, inputs):
         return {"y": Other(w=1.0)}
+
+
+class HangInSetup(Component):
+    """Never finishes its set-up: a worker stuck while starting."""
+
+    out = Output(Num)
+
+    def setup(self):
+        threading.Event().wait()   # until the process is killed
+
+    def step(self, now, inputs):
+        return {"out": Num(v=1.0)}
+
+
+#: set by a test to let a component stuck in a single-process run (a thread of the test's own
+#: process) go; a stuck call also gives up by itself after ``hold_s``
+RELEASE = threading.Event()
+
+
+class Faulty(Component):
+    """Passes ``x`` on as ``y``; fails as told: ``how`` (raise | exit | hang | kill) in ``phase``
+    (setup | reset | step | teardown), at tick ``at_tick`` for a step."""
+
+    @dataclass(frozen=True)
+    class Params:
+        phase: str = "step"
+        how: str = "raise"
+        at_tick: int = 20
+        hold_s: float = 120.0     # [s] how long a hang lasts at most
+
+    x = Input(Num)
+    y = Output(Num)
+
+    def _fault(self, phase: str) -> None:
+        if phase != self.params.phase:
+            return
+        how = self.params.how
+        if how == "raise":
+            raise RuntimeError(f"{phase} failed on purpose")
+        if how == "exit":
+            raise SystemExit(5)
+        if how == "hang":
+            RELEASE.wait(self.params.hold_s)
+        if how == "kill":
+            os._exit(9)
+
+    def setup(self):
+        self._fault("setup")
+
+    def reset(self):
+        self.k = 0
+        self._fault("reset")
+
+    def step(self, now, inputs):
+        if self.k == self.params.at_tick:
+            self._fault("step")
+        self.k += 1
+        return {"y": Num(v=inputs.x.value.v if inputs.x is not None else 0.0)}
+
+    def teardown(self):
+        self._fault("teardown")

@@ -4,8 +4,8 @@ follow: the one error line (naming the component, the file or the flag), the exi
 status, how soon the run ends, and the log's state (none, whole with an ``ended`` that says what
 happened, or recoverable).
 
-The log and command-line items have their own detailed tests too (tests/test_log_faults.py,
-tests/test_cli.py, tests/test_validate.py); the cases here drive each through the same entry
+The log and command-line items have their own detailed tests too (tests/dataflow/test_log_faults.py,
+tests/dataflow/test_cli.py, tests/dataflow/test_validate.py); the cases here drive each through the same entry
 points a user has.
 """
 
@@ -29,10 +29,9 @@ from dataflow.graph import parse_graph
 from dataflow.log import log_info, read_metadata
 from dataflow.single import run_single
 from dataflow.supervisor import run_multi
-from tests import fault_kit
+from tests import kit
+from tests.kit import ENV, ROOT, children, wait_for
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 FAULTY = """\
 name: faults
@@ -40,7 +39,7 @@ clock: {{period: 5ms, duration: {duration}}}
 record: {{topics: ["*"], process: rec}}
 components:
   src: {{type: tests.kit:Source, process: a}}
-  bad: {{type: tests.fault_kit:Faulty, params: {{phase: {phase}, how: {how}}}, inputs: {{x: src/out}}, process: b}}
+  bad: {{type: tests.kit:Faulty, params: {{phase: {phase}, how: {how}}}, inputs: {{x: src/out}}, process: b}}
   sink: {{type: tests.kit:Gain, inputs: {{x: bad/y}}, process: a}}
 """
 
@@ -93,13 +92,13 @@ def _check_log(path: pathlib.Path, r, expect: str) -> None:
 def test_a_failing_component_ends_the_run_at_once_naming_it(tmp_path, case, mode):
     g = parse_graph(case.graph, file="faults.yaml")
     log = tmp_path / "f.mcap"
-    fault_kit.RELEASE.clear()
+    kit.RELEASE.clear()
     t0 = time.monotonic()
     try:
         r = (run_single if mode == "single" else run_multi)(g, record_path=log, progress=False,
                                                            tick_timeout=case.tick_timeout)
     finally:
-        fault_kit.RELEASE.set()      # a single-process hang left behind on a thread of ours
+        kit.RELEASE.set()      # a single-process hang left behind on a thread of ours
     took = time.monotonic() - t0
     assert r.status == "failed"
     assert re.fullmatch(case.error, r.error), r.error
@@ -139,14 +138,12 @@ def _start(tmp_path, text: str, *extra: str):
 
 
 def _worker(p, process: str, timeout: float = 30.0) -> int:
-    from tests.test_run import _children, _wait_for
-    return _wait_for(lambda: next((pid for pid, cmd in _children(p.pid) if f"--process {process} " in cmd), None),
+    return wait_for(lambda: next((pid for pid, cmd in children(p.pid) if f"--process {process} " in cmd), None),
                      timeout)
 
 
 def _wait_started(p, log: pathlib.Path, tmp_path, timeout: float = 30.0) -> None:
-    from tests.test_run import _wait_for
-    _wait_for(lambda: log.exists() and log.stat().st_size > 0, timeout)
+    wait_for(lambda: log.exists() and log.stat().st_size > 0, timeout)
 
 
 def _end(p, timeout: float = 30.0):

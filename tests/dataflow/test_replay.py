@@ -9,16 +9,13 @@ import pytest
 from dataflow.cli import main
 from dataflow.compare import compare_logs
 from dataflow.graph import GraphError, load_graph
-from dataflow.log import LogError, log_info, raw_messages
+from dataflow.log import LogError, log_info
 from dataflow.recover import recover
 from dataflow.replay import replay_graph
 from dataflow.single import run_single
+from tests.kit import log_messages
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-
-
-def msgs(p):
-    return [(t, m.log_time, m.publish_time, m.sequence, m.data) for t, _, m in raw_messages(p)]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +31,7 @@ def test_closed_loop_replay_of_the_exogenous_input_is_bit_exact(demo_log, tmp_pa
     assert g.components["setpoint"].type == "dataflow.replay:Player"
     out = tmp_path / "r.mcap"
     assert run_single(g, record_path=out, progress=False).status == "completed"
-    assert msgs(out) == msgs(demo_log)
+    assert log_messages(out) == log_messages(demo_log)
 
 
 def test_open_loop_replay_feeds_recorded_samples_to_a_new_controller(demo_log, tmp_path):
@@ -55,7 +52,7 @@ def test_a_window_replays_from_the_log_time_base(demo_log, tmp_path):
     assert g.clock.start_ns == 2_000_000_000 and g.clock.n_ticks == 201
     out = tmp_path / "w.mcap"
     run_single(g, record_path=out, progress=False)
-    ts = [m[1] for m in msgs(out) if m[0] == "plant/y"]
+    ts = [m[1] for m in log_messages(out) if m[0] == "plant/y"]
     assert ts[0] == 2_000_000_000 and ts[-1] == 3_000_000_000
 
 
@@ -95,7 +92,7 @@ def test_a_schema_that_does_not_match_the_port_is_rejected(demo_log, tmp_path):
 def test_rerun_reproduces_the_log(demo_log, tmp_path, capsys):
     out = tmp_path / "again.mcap"
     assert main(["rerun", str(demo_log), "--record", str(out)]) == 0
-    assert msgs(out) == msgs(demo_log)
+    assert log_messages(out) == log_messages(demo_log)
 
 
 def test_compare_identical_logs_exit_0(demo_log, capsys):
@@ -164,7 +161,7 @@ def test_recover_keeps_a_prefix_at_every_cut(demo_log, tmp_path):
     gp.write_text(text)
     run_single(load_graph(gp, ["clock.duration=30s"]), record_path=full, progress=False)
     data = full.read_bytes()
-    want = sorted((t, lt, seq, d) for t, lt, pt, seq, d in msgs(full))
+    want = sorted((t, lt, seq, d) for t, lt, pt, seq, d in log_messages(full))
     kept_counts = []
     for frac in (0.05, 0.2, 0.37, 0.5, 0.81, 0.99):
         cut = tmp_path / "cut.mcap"
@@ -173,7 +170,7 @@ def test_recover_keeps_a_prefix_at_every_cut(demo_log, tmp_path):
             log_info(cut)
         out = tmp_path / f"rec{frac}.mcap"
         r = recover(cut, out)
-        got = [(t, lt, seq, d) for t, lt, pt, seq, d in msgs(out)]
+        got = [(t, lt, seq, d) for t, lt, pt, seq, d in log_messages(out)]
         assert r.kept == len(got)
         # a prefix of each topic's samples, nothing invented
         for topic in ("plant/y", "controller/u", "setpoint/r"):
@@ -228,10 +225,10 @@ def test_player_controls_step_a_paused_replay_tick_by_tick(demo_log, tmp_path, m
         th.join(60)
     r = res["r"]
     assert r.status == "completed"
-    ys = [m for m in msgs(out) if m[0] == "plant/y"]
+    ys = [m for m in log_messages(out) if m[0] == "plant/y"]
     # ticks 0, 1, 2 replay t = 0, 5, 10 ms; after the seek, tick 3 replays the sample of t = 5 s
     assert [m[1] for m in ys[:4]] == [0, 5_000_000, 10_000_000, 5_000_000_000]
-    orig = {m[1]: m[4] for m in msgs(demo_log) if m[0] == "plant/y"}
+    orig = {m[1]: m[4] for m in log_messages(demo_log) if m[0] == "plant/y"}
     assert ys[3][4] == orig[5_000_000_000]
 
 
@@ -239,10 +236,10 @@ def test_loop_replays_the_window_again_with_times_that_keep_increasing(demo_log,
     g = replay_graph(demo_log, replace=["setpoint", "plant"], start="1s", end="2s", loop=True, duration="3s")
     out = tmp_path / "loop.mcap"
     assert run_single(g, record_path=out, progress=False).status == "completed"
-    ys = [m for m in msgs(out) if m[0] == "setpoint/r"]
+    ys = [m for m in log_messages(out) if m[0] == "setpoint/r"]
     ts = [m[1] for m in ys]
     assert ts == sorted(ts) and len(ts) == 600 and ts[0] == 1_000_000_000
-    orig = {m[1]: m[4] for m in msgs(demo_log) if m[0] == "setpoint/r"}
+    orig = {m[1]: m[4] for m in log_messages(demo_log) if m[0] == "setpoint/r"}
     span = 1_005_000_000                      # the window [1 s, 2 s] and one tick
     for m in ys:                              # every sample is the recorded one, a whole span later
         assert m[4] == orig[1_000_000_000 + (m[1] - 1_000_000_000) % span]

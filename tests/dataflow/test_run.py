@@ -10,16 +10,13 @@ import time
 import pytest
 
 from dataflow.graph import load_graph, parse_graph
-from dataflow.log import LogError, log_info, raw_messages, read_metadata
+from dataflow.log import LogError, log_info, read_metadata
 from dataflow.single import run_single
 from dataflow.supervisor import run_multi
+from tests.kit import children, log_messages, wait_for
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 GRAPHS = sorted((ROOT / "graphs").glob("*.yaml"))
-
-
-def messages(path):
-    return [(topic, m.log_time, m.sequence, m.data) for topic, _, m in raw_messages(path)]
 
 
 def run(graph, mode, path):
@@ -47,14 +44,14 @@ def test_single_and_multi_process_logs_are_bit_identical(tmp_path, graph):
     ra, rb = run(g, "single", a), run(g, "multi", b)
     assert ra.status == rb.status == "completed", (ra.error, rb.error)
     assert rb.processes == len(g.processes()) > 1
-    ma, mb = messages(a), messages(b)
+    ma, mb = log_messages(a), log_messages(b)
     assert len(ma) > 1000
     assert ma == mb
     # every sample of every topic is there, in order
     info = log_info(b)
     n = g.clock.n_ticks
     for topic, ti in info.topics.items():
-        seqs = [m[2] for m in mb if m[0] == topic]
+        seqs = [m[3] for m in mb if m[0] == topic]
         assert seqs == list(range(len(seqs)))
         if topic in ("src/out", "plant/y", "controller/u", "setpoint/r", "sum/y"):
             assert ti.count == n
@@ -106,30 +103,6 @@ def test_a_component_that_raises_stops_the_run_with_its_name_and_a_readable_log(
     assert read_metadata(p)["dataflow.summary"]["status"] == 'failed'
 
 
-def _children(pid):
-    out = []
-    for d in pathlib.Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-                ppid = int(stat.rsplit(")", 1)[1].split()[1])
-                if ppid == pid:
-                    out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
-def _wait_for(cond, timeout=30.0, step=0.02):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:   # bounded: polls a condition, it does not wait for a fixed time
-        v = cond()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
-
-
 LONG = """\
 name: long
 clock: {period: 5ms, duration: 3600s}
@@ -154,8 +127,8 @@ def _start_cli(tmp_path, *extra):
 def test_a_killed_worker_stops_the_run_naming_it_and_the_log_stays_readable(tmp_path):
     proc, log = _start_cli(tmp_path)
     try:
-        _wait_for(lambda: log.exists() and log.stat().st_size > 50_000)      # mid-run
-        plant = [pid for pid, cmd in _children(proc.pid) if "--process plant" in cmd]
+        wait_for(lambda: log.exists() and log.stat().st_size > 50_000)      # mid-run
+        plant = [pid for pid, cmd in children(proc.pid) if "--process plant" in cmd]
         assert len(plant) == 1
         t_kill = time.monotonic()
         os.kill(plant[0], signal.SIGKILL)
@@ -179,7 +152,7 @@ def test_sigint_and_sigterm_stop_cleanly_with_a_finished_log(tmp_path, sig, code
     extra = ["--single-process"] if mode == "single" else []
     proc, log = _start_cli(tmp_path, *extra)
     try:
-        _wait_for(lambda: log.exists() and log.stat().st_size > 20_000)
+        wait_for(lambda: log.exists() and log.stat().st_size > 20_000)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
     finally:
@@ -189,7 +162,7 @@ def test_sigint_and_sigterm_stop_cleanly_with_a_finished_log(tmp_path, sig, code
     assert f"interrupted by {signal.Signals(sig).name}" in err
     assert log_info(log).messages > 100
     assert read_metadata(log)["dataflow.summary"]["status"] == 'interrupted'
-    assert _children(proc.pid) == []
+    assert children(proc.pid) == []
 
 
 def test_realtime_paces_ticks_and_counts_overruns(tmp_path):
@@ -237,4 +210,4 @@ def test_every_dispatch_mode_gives_the_same_log(tmp_path, monkeypatch, dispatch)
     assert run(g, "single", a).status == "completed"
     r = run(g, "multi", b)
     assert r.status == "completed", r.error
-    assert messages(a) == messages(b)
+    assert log_messages(a) == log_messages(b)

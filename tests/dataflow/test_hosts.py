@@ -11,11 +11,12 @@ import time
 import pytest
 
 from dataflow.graph import load_graph, parse_graph
-from dataflow.log import log_info, raw_messages, read_metadata
+from dataflow.log import log_info, read_metadata
 from dataflow.single import run_single
 from dataflow.transport import free_port
+from tests.kit import children, log_messages, wait_for
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 GRAPH = """\
@@ -31,10 +32,6 @@ components:
   plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}}}
   controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}, host: ctl}}
 """
-
-
-def msgs(p):
-    return [(t, m.log_time, m.publish_time, m.data) for t, _, m in raw_messages(p)]
 
 
 def write_graph(tmp_path, sim, ctl, duration="4s"):
@@ -77,7 +74,7 @@ def test_two_hosts_peer_to_peer_give_the_single_process_log(tmp_path):
     (ca, oa, ea), (cb, ob, eb) = finish(a, b)
     assert (ca, cb) == (0, 0), (ea, eb)
     assert "completed" in oa and "host ctl: run" in ob and "completed: 800 ticks, 4.000 s simulated" in ob
-    assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+    assert log_messages(tmp_path / "a.mcap") == log_messages(single_log(g, tmp_path))
 
 
 def test_realtime_overruns_are_reported_on_every_host_per_component(tmp_path):
@@ -111,33 +108,10 @@ def test_two_hosts_meet_through_dataflow_router(tmp_path):
         a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
         (ca, _, ea), (cb, _, eb) = finish(a, b)
         assert (ca, cb) == (0, 0), (ea, eb)
-        assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+        assert log_messages(tmp_path / "a.mcap") == log_messages(single_log(g, tmp_path))
     finally:
         router.send_signal(signal.SIGTERM)
         assert router.wait(10) == 0
-
-
-def _children(pid):
-    out = []
-    for d in pathlib.Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                if ppid == pid:
-                    out.append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
-def _wait_for(cond, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:       # bounded poll of a condition
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.02)
-    raise AssertionError("condition not met in time")
 
 
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
@@ -150,8 +124,8 @@ def test_a_dead_or_hung_worker_on_one_host_stops_every_host(tmp_path, how):
     a = start("run", str(g), "--host", "sim", "--record", str(log), "--tick-timeout", "3", cwd=tmp_path)
     victim = None
     try:
-        _wait_for(lambda: log.exists() and log.stat().st_size > 30_000)
-        victim = _wait_for(lambda: [p for p, c in _children(b.pid) if "--process controller" in c])[0]
+        wait_for(lambda: log.exists() and log.stat().st_size > 30_000)
+        victim = wait_for(lambda: [p for p, c in children(b.pid) if "--process controller" in c])[0]
         t0 = time.monotonic()
         os.kill(victim, getattr(signal, how))
         (ca, oa, ea), (cb, ob, eb) = finish(a, b, timeout=30)
@@ -181,7 +155,7 @@ def test_two_concurrent_runs_of_one_graph_on_one_router_stay_apart(tmp_path):
         res = finish(*runs)
         assert [r[0] for r in res] == [0, 0], [r[2] for r in res]
         ref = single_log(g, tmp_path)
-        assert msgs(tmp_path / "0.mcap") == msgs(ref) == msgs(tmp_path / "1.mcap")
+        assert log_messages(tmp_path / "0.mcap") == log_messages(ref) == log_messages(tmp_path / "1.mcap")
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)
@@ -274,7 +248,7 @@ def _secured_pair(tmp_path, ep, srv, cli, bad):
     a = start("run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"), cwd=tmp_path)
     (ca, _, ea), (cb, _, eb) = finish(a, b)
     assert (ca, cb) == (0, 0), (ea, eb)
-    assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+    assert log_messages(tmp_path / "a.mcap") == log_messages(single_log(g, tmp_path))
     g2 = write_graph(tmp_path, f"{{listen: [{ep}]{side(srv)}}}", f"{{connect: [{ep}]{side(bad)}}}")
     b = start("run", str(g2), "--host", "ctl", "--start-timeout", "3", cwd=tmp_path)
     a = start("run", str(g2), "--host", "sim", "--start-timeout", "3", "--no-record", cwd=tmp_path)
@@ -335,7 +309,7 @@ def test_hosts_in_separate_network_namespaces(tmp_path):
         pa = in_ns(a, "run", str(g), "--host", "sim", "--record", str(tmp_path / "a.mcap"))
         (ca, _, ea), (cb, _, eb) = finish(pa, pb)
         assert (ca, cb) == (0, 0), (ea, eb)
-        assert msgs(tmp_path / "a.mcap") == msgs(single_log(g, tmp_path))
+        assert log_messages(tmp_path / "a.mcap") == log_messages(single_log(g, tmp_path))
     finally:
         subprocess.run(["ip", "netns", "del", a], capture_output=True, timeout=30)
         subprocess.run(["ip", "netns", "del", b], capture_output=True, timeout=30)

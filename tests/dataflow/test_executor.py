@@ -9,7 +9,7 @@ from dataflow.graph import parse_graph
 from dataflow.single import run_single
 from dataflow.testing import Harness, drive
 
-from .kit import Gain, Num
+from tests.kit import Gain, Num
 
 
 class Seen(Component):
@@ -87,7 +87,7 @@ def test_harness_rejects_unknown_ports_and_params():
 
 def test_wrong_output_type_is_an_error_naming_the_port():
     from dataflow.executor import StepError
-    from .kit import WrongOutput
+    from tests.kit import WrongOutput
     with pytest.raises(StepError, match="output 'y' expects Num, got Other"):
         Harness(WrongOutput, name="w").step()
 

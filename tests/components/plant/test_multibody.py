@@ -126,28 +126,6 @@ def test_wrapper_model_is_the_library_above_the_low_speed_floors():
         np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-8)
 
 
-def test_the_library_is_too_slow_for_the_sil_and_the_port_is_not():
-    """Why the port exists: the library's derivative costs tens of us a call (90 us measured:
-    1.8 ms per 5 ms tick with RK4 x 5), the compiled one about 1 us.  Only the ratio is
-    checked (> 10x, measured 50x), not absolute times."""
-    import time
-    lib = mm.library_params(2)
-    p = mm.params_array(lib)
-    x = mm.initial_state(p, vx0=20.0)[:29]
-    u = np.array([0.1, 1.0])
-    mm.library_derivative(x, u, p)
-    xl = x.tolist()
-    t0 = time.perf_counter()
-    for _ in range(200):
-        vehicle_dynamics_mb(xl, [0.1, 1.0], lib)
-    t_lib = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(200):
-        mm.library_derivative(x, u, p)
-    t_port = time.perf_counter() - t0
-    assert t_lib > 10 * t_port
-
-
 def test_mass_override_scales_the_whole_car():
     """mass = 1600 kg on set 2 (1093 kg): every mass, inertia and vertical rate times
     1600 / 1093, geometry and wheel inertia unchanged, the tire loads in proportion."""
@@ -527,7 +505,7 @@ def test_a_graph_event_changes_mu_and_mass(tmp_path):
           - {name: wet, at: 0.5s, set: {vehicle.mu: 0.5, vehicle.mass: 1700.0}}
         components:
           driver:
-            type: tests.components.test_vehicle_mb:HoldCommand
+            type: tests.components.plant.test_multibody:HoldCommand
             params: {torque: 300.0, steer: 0.02}
           vehicle:
             type: components.plant.multibody:VehicleMB

@@ -14,7 +14,7 @@ from dataflow.single import run_single
 
 from components.analysis.report import LOST_LATERAL_M, report
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 KEYS = {"log", "controller", "mu", "vx_pct", "yaw_pct", "lat_pct", "vx_abs_kmh", "yaw_abs_deg",
         "lat_abs_m", "lat_vs_drive_m", "lost_path_at_s"}
 

@@ -12,7 +12,7 @@ from components.reference.planner import SpeedPlanner
 from components.reference.track import G, load_track
 from dataflow.testing import Harness
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 SATORY = ROOT / "data" / "satory_routiere.yaml"
 TS = 5e-3
 

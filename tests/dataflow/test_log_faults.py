@@ -29,8 +29,9 @@ from dataflow.recover import recover
 from dataflow.runtime import run_metadata
 from dataflow.single import run_single
 from tests.kit import Num
+from tests.kit import log_messages
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 HEADER = b"\x00\x01\x00\x00"
 
 
@@ -52,13 +53,6 @@ def _records(data: bytes, start: int = 8):
         out.append((op, pos, length))
         pos += 9 + length
     return out
-
-
-def _messages(p):
-    """(topic, log_time, publish_time, sequence, data) of every message, in file order."""
-    with open(p, "rb") as f:
-        return [(ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
-                for _, ch, m in make_reader(f).iter_messages(log_time_order=False)]
 
 
 # -- dataflow info: a topic's rate ----------------------------------------------------------------
@@ -338,8 +332,8 @@ def test_recover_skips_a_damaged_chunk_and_keeps_every_later_one(chunky, tmp_pat
     src, out = tmp_path / "bad.mcap", tmp_path / "out.mcap"
     src.write_bytes(bytes(bad))
     r = recover(src, out)
-    want = [m for m in _messages(chunky) if m not in lost]
-    assert _messages(out) == want                # every other message, bit for bit, in order
+    want = [m for m in log_messages(chunky) if m not in lost]
+    assert log_messages(out) == want                # every other message, bit for bit, in order
     assert r.kept == len(want) == 6000 - len(lost)
     assert len(r.lost) == 1 and r.lost[0].start == at and r.stopped_at == at
     x = r.lost[0]
@@ -385,7 +379,7 @@ def test_recover_resynchronizes_after_garbage(chunky, tmp_path):
     src, out = tmp_path / "garbage.mcap", tmp_path / "out.mcap"
     src.write_bytes(data[:at] + garbage + data[at:data_end])     # and no summary
     r = recover(src, out)
-    assert r.kept == 6000 and _messages(out) == _messages(chunky)
+    assert r.kept == 6000 and log_messages(out) == log_messages(chunky)
     assert [(x.start, x.end, x.messages) for x in r.lost] == [(at, at + len(garbage), None)]
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(MAGIC_PREFIX + os.urandom(1 << 20))
@@ -479,7 +473,7 @@ clock: {{period: 5ms, duration: 20s}}
 record: {{topics: ["*"]{extra}}}
 components:
   src: {{type: tests.kit:Source}}
-  killer: {{type: tests.test_log_faults:KillAt, params: {{at_tick: 1600}}, inputs: {{x: src/out}}}}
+  killer: {{type: tests.dataflow.test_log_faults:KillAt, params: {{at_tick: 1600}}, inputs: {{x: src/out}}}}
 """
 
 
@@ -496,7 +490,7 @@ def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_durati
     assert p.returncode == -signal.SIGKILL, p.stderr
     r = recover(log, out)
     assert r.lost == []                          # the chunks written are whole
-    seqs = [m[3] for m in _messages(out) if m[0] == "src/out"]
+    seqs = [m[3] for m in log_messages(out) if m[0] == "src/out"]
     assert seqs == list(range(kept))             # a prefix: every sample before t = kept * 5 ms
     dur = load_graph(g).record.chunk_duration
     bound = 1600 if dur is None else dur // 5_000_000

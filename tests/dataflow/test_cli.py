@@ -16,7 +16,7 @@ import dataflow
 from dataflow import cli
 from dataflow.cli import build_parser, main
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEMO = str(ROOT / "graphs" / "demo.yaml")
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

@@ -176,7 +176,7 @@ def test_missing_graph_file_is_one_line_status_2(tmp_path):
 
 def test_every_shipped_graph_validates():
     import pathlib
-    graphs = sorted((pathlib.Path(__file__).parent.parent / "graphs").glob("*.yaml"))
+    graphs = sorted((pathlib.Path(__file__).resolve().parents[2] / "graphs").glob("*.yaml"))
     assert graphs
     for p in graphs:
         load_graph(p)

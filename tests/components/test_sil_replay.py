@@ -6,17 +6,14 @@ import pytest
 
 from dataflow.compare import compare_logs
 from dataflow.graph import load_graph
-from dataflow.log import log_info, raw_messages
+from dataflow.log import log_info
 from dataflow.replay import replay_graph
 from dataflow.single import run_single
 from dataflow.supervisor import run_multi
+from tests.kit import log_messages
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 SIL = ROOT / "graphs" / "sil.yaml"
-
-
-def msgs(p, topics=None):
-    return [(t, m.log_time, m.publish_time, m.data) for t, _, m in raw_messages(p, topics)]
 
 
 @pytest.fixture(scope="module")
@@ -31,14 +28,14 @@ def test_closed_loop_resimulation_reproduces_every_topic_bit_for_bit(sil_log, tm
     out = tmp_path / "resim.mcap"
     r = run_single(replay_graph(sil_log, replace=["reference"]), record_path=out, progress=False)
     assert r.status == "completed", r.error
-    assert msgs(out) == msgs(sil_log)
+    assert log_messages(out) == log_messages(sil_log)
 
 
 def test_multi_process_replay_equals_the_single_process_one(sil_log, tmp_path):
     out = tmp_path / "resim_mp.mcap"
     r = run_multi(replay_graph(sil_log, replace=["reference"]), record_path=out, progress=False)
     assert r.status == "completed", r.error
-    assert msgs(out) == msgs(sil_log)
+    assert log_messages(out) == log_messages(sil_log)
 
 
 def test_open_loop_replay_through_another_controller(sil_log, tmp_path):
@@ -50,9 +47,9 @@ def test_open_loop_replay_through_another_controller(sil_log, tmp_path):
     # the recorded sensors and reference come back as they were; the PID commands what it would
     # have, at the same timestamps as the MFC did
     for topic in ("vehicle/state", "observer/state", "reference/target"):
-        assert msgs(out, [topic]) == msgs(sil_log, [topic])
-    a = [m[1] for m in msgs(sil_log, ["controller/command"])]
-    b = [m[1] for m in msgs(out, ["controller/command"])]
+        assert log_messages(out, [topic]) == log_messages(sil_log, [topic])
+    a = [m[1] for m in log_messages(sil_log, ["controller/command"])]
+    b = [m[1] for m in log_messages(out, ["controller/command"])]
     assert a == b
     diff = {d.signal: d for d in compare_logs(sil_log, out, signals=["controller/command"])}
     assert diff["controller/command.steer"].max_abs > 0          # another controller, other commands

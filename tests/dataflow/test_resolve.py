@@ -15,7 +15,7 @@ from dataflow.graph import GraphError, load_graph
 from dataflow.log import raw_messages
 from dataflow.resolve import MAX_MOVES, resolve_name
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 CONTROLLER = '''\
 from dataclasses import dataclass

@@ -15,7 +15,7 @@ from dataflow.graph import GraphError, load_graph, load_yaml, parse_graph, parse
 from dataflow.params import ParamError, build_params
 from dataflow.units import parse_duration
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 REF_GRAPH = """\
 name: g

@@ -13,7 +13,7 @@ name: stuck
 clock: {period: 5ms, duration: 1s}
 components:
   src: {type: tests.kit:Source}
-  hang: {type: tests.start_kit:HangInSetup}
+  hang: {type: tests.kit:HangInSetup}
   gain: {type: tests.kit:Gain, inputs: {x: src/out}}
 """
 
@@ -29,7 +29,7 @@ def test_a_worker_stuck_while_starting_is_named_with_where_it_is_stuck(tmp_path)
                   r.error)
     assert m, r.error
     file, _, fn, src, stacks = m.groups()
-    assert (file, fn) == ("tests/start_kit.py", "setup") and "Event().wait()" in src
+    assert (file, fn) == ("tests/kit.py", "setup") and "Event().wait()" in src
     dump = pathlib.Path(stacks).read_text()
     assert "start_components" in dump and "Thread 0x" in dump
     pathlib.Path(stacks).unlink()
