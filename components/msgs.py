@@ -125,7 +125,7 @@ class FEstimate(Message):
     alpha1: float = 0.0  # [m/s^2 per kN.m]
     alpha2: float = 0.0  # [m/s^2 per deg]
     valid1: bool = False  # window full (N1 + 1 samples)
-    valid2: bool = False
+    valid2: bool = False  # window full (N2 + 1 samples)
 
 
 class Tracking(Message):
@@ -142,7 +142,7 @@ class Tracking(Message):
     u2: float = 0.0  # [deg] road-wheel angle before saturation
     f1: float = 0.0  # [m/s^2] F1 used (model-free only)
     f2: float = 0.0  # [m/s^2] F2 used (model-free only)
-    saturated: bool = False
+    saturated: bool = False  # the command was range or rate limited
 
 
 class SpeedLimit(Message):
@@ -158,4 +158,4 @@ class SpeedLimit(Message):
 class Scalar(Message):
     """One number."""
 
-    value: float = 0.0
+    value: float = 0.0  # [-] the number (unit: what the graph says)

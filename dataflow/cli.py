@@ -537,6 +537,25 @@ def _other_parsers(sub) -> None:
     _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_ctl)
 
+    p = sub.add_parser("types", help="the message types of modules or graphs: fields, units, schema names")
+    _add(p, "targets", nargs="*", metavar="MODULE|GRAPH", completer=_files(".yaml", ".yml"),
+         help="a module (e.g. components.msgs: the types it defines) or a graph file (the types of its ports)")
+    _add(p, "--markdown", action="store_true", help="a Markdown page (docs/messages.md is this for components.msgs)")
+    _debug(p, argparse.SUPPRESS)
+    p.set_defaults(func=cmd_types)
+
+
+def cmd_types(args: argparse.Namespace) -> int:
+    from .catalog import describe, markdown, types_of
+    try:
+        types = types_of(args.targets)
+    except ValueError as exc:
+        return _fail(str(exc))
+    if not types:
+        return _fail(f"no message type in {' '.join(args.targets) or 'the modules imported'}")
+    print(markdown(types) if args.markdown else describe(types), end="")
+    return EXIT_OK
+
 
 def _completion_parser(sub) -> None:
     p = sub.add_parser("completion", help="print the shell completion script",
