@@ -311,24 +311,21 @@ def _duration_flag(v: str) -> str:
     return v
 
 
-def _positive(v: str) -> float:
-    try:
-        x = float(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {v!r}") from None
-    if not 0 < x < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {v!r}")
-    return x
+def _number_flag(lowest: float, inclusive: bool, what: str):
+    """An argparse type: a finite number above ``lowest`` (or equal, when ``inclusive``)."""
+    def parse(v: str) -> float:
+        try:
+            x = float(v)
+        except ValueError:
+            x = math.nan
+        if not (x >= lowest if inclusive else x > lowest) or not x < math.inf:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {v!r}")
+        return x
+    return parse
 
 
-def _non_negative(v: str) -> float:
-    try:
-        x = float(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {v!r}") from None
-    if not 0 <= x < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {v!r}")
-    return x
+_positive = _number_flag(0.0, False, "a positive finite number")
+_non_negative = _number_flag(0.0, True, "a number of seconds >= 0")
 
 
 # ------------------------------------------------------------------------------ completion

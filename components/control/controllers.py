@@ -39,7 +39,7 @@ from .tuning import PID_RETUNED_LATERAL, PID_RETUNED_LONGITUDINAL
 from ..msgs import Command, FEstimate, Reference, Tracking, VehicleState
 
 __all__ = ["ModelFreeController", "PIDController", "FlatnessController",
-           "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral", "FlatVehicle",
+           "MFCLongitudinal", "MFCLateral", "PIDLongitudinal", "PIDLateral",
            "FlatPoles", "FlatPosition", "Limits"]
 
 
@@ -251,23 +251,13 @@ class PIDController(_Tracker):
         return self._out(self.pid_v.u_unsat, self.pid_y.u_unsat, err, m.vx - d.v)
 
 
-@dataclass(frozen=True)
-class FlatVehicle:
-    """Nominal bicycle of the flatness controller (SI; see control.BicycleParams).
-
-    Its tires are not the plant's: linear, with axle cornering stiffnesses 20 % above the plant's
-    Dugoff axles at static load (2 x 5e4 N/rad, which also soften with slip and load transfer),
-    as a data-sheet model would be.  With the plant's own 1e5 N/rad the flatness controller's
-    e_y is 1 cm (mu = 1) to 9 cm (mu = 0.7) smaller (docs/results.md, sensitivity).
-    """
-
-    m: float = 1600.0  # [kg]
-    lf: float = 1.10  # [m]
-    lr: float = 1.60  # [m]
-    iz: float = 2900.0  # [kg.m^2]
-    cf: float = 1.2e5  # [N/rad] front axle
-    cr: float = 1.2e5  # [N/rad] rear axle
-    r_wheel: float = 0.30  # [m]
+def _flat_vehicle() -> BicycleParams:
+    """The flatness controller's nominal bicycle (SI).  Its tires are not the plant's: linear,
+    with axle cornering stiffnesses 20 % above the plant's Dugoff axles at static load (2 x 5e4
+    N/rad, which also soften with slip and load transfer), as a data-sheet model would be.  With
+    the plant's own 1e5 N/rad the flatness controller's e_y is 1 cm (mu = 1) to 9 cm (mu = 0.7)
+    smaller (docs/results.md, sensitivity)."""
+    return BicycleParams(cf=1.2e5, cr=1.2e5)
 
 
 @dataclass(frozen=True)
@@ -328,7 +318,7 @@ class FlatnessController(_Tracker):
 
     @dataclass(frozen=True)
     class Params:
-        vehicle: FlatVehicle = field(default_factory=FlatVehicle)
+        vehicle: BicycleParams = field(default_factory=_flat_vehicle)   # the nominal model
         poles: FlatPoles = field(default_factory=FlatPoles)
         position: FlatPosition = field(default_factory=FlatPosition)
         limits: Limits = field(default_factory=Limits)
@@ -337,9 +327,7 @@ class FlatnessController(_Tracker):
     def setup(self) -> None:
         super().setup()
         p = self.params
-        v = p.vehicle
-        self.bp = BicycleParams(m=v.m, lf=v.lf, lr=v.lr, iz=v.iz, cf=v.cf, cr=v.cr,
-                                r_wheel=v.r_wheel)
+        self.bp = p.vehicle
         self.gains = FlatnessGains.from_poles(p.poles.longitudinal, p.poles.lateral)
         self.ts = self.period_ns * 1e-9
         self._k = flatness_constants(self.gains, self.bp)

@@ -79,7 +79,7 @@ class SpeedPlanner(Component):
         catch_up: float = 5.0        # [1/s] extra braking per m/s above the envelope
         # the lateral-speed reference of a linear bicycle in steady cornering (for the flatness
         # controller's z2 = m L_f V_y - I_z r); the defaults are that controller's nominal car
-        # (components.control.controllers.FlatVehicle); sideslip: false gives V_y = 0
+        # (the flatness controller's nominal BicycleParams); sideslip: false gives V_y = 0
         sideslip: bool = True
         nominal_mass: float = 1600.0   # [kg]
         nominal_lf: float = 1.10       # [m]

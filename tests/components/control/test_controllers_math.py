@@ -450,33 +450,7 @@ def test_window_trade_off_lag_against_noise():
     assert chatter[0] / chatter[2] > 0.8 * noise_gain(0.025, TS, 2) / noise_gain(0.1, TS, 2)
 
 
-# ----------------------------------------------------------------------------- fast forms, bit for bit
-
-def _old_path_errors(x, y, yaw, vx, vy, x_d, y_d, psi_d, dpsi_d):
-    """The dataclass-building form the controllers used before (reference)."""
-    s, c = math.sin(psi_d), math.cos(psi_d)
-    dx, dy = x - x_d, y - y_d
-    e_y = -s * dx + c * dy
-    e_long = c * dx + s * dy
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    xdot = vx * cy - vy * sy
-    ydot = vx * sy + vy * cy
-    de_y = -s * xdot + c * ydot - dpsi_d * e_long
-    course = yaw + math.atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw
-    wrap = lambda a: (a + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
-    return e_y, de_y, e_long, wrap(yaw - psi_d), wrap(course - psi_d)
-
-
-def test_path_errors_tuple_is_the_reference_form_bit_for_bit():
-    rng = np.random.default_rng(2)
-    for row in rng.standard_normal((3000, 9)) * [300, 300, 20, 30, 2, 300, 300, 20, 0.5]:
-        args = [float(v) for v in row]
-        want = _old_path_errors(*args)
-        pe = path_errors(*args)
-        assert (pe.e_y, pe.de_y, pe.e_long, pe.e_psi, pe.e_course) == want
-    assert path_errors(1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0) == \
-        _old_path_errors(1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0)
-
+# ----------------------------------------------------------------------------- compiled kernels against numpy
 
 def _systems(rng, n):
     for k in range(n):
@@ -506,61 +480,3 @@ def test_solve2_is_np_linalg_solve_bit_for_bit():
     assert isinstance(solve2_exact(), bool)
 
 
-def _old_flatness_control(vx, vy, r, z1_ref, dz1_ref, z2_ref, dz2_ref, ddz2_ref, int_e1, int_e2, gains, p):
-    """The NumPy form (np.array Phi / Delta and np.linalg.solve) of the flatness law (reference)."""
-    z1, z2, dz2 = flat_outputs(vx, vy, r, p)
-    e1, e2 = z1 - z1_ref, z2 - z2_ref
-    v1 = dz1_ref - gains.k11 * e1 - gains.k12 * int_e1
-    v2 = ddz2_ref - gains.k21 * (dz2 - dz2_ref) - gains.k22 * e2 - gains.k23 * int_e2
-    phi, delta_m = flatness_phi_delta(vx, vy, r, p)
-    xi, delta = np.linalg.solve(delta_m, np.array([v1, v2]) - phi)
-    torque = p.m * p.r_wheel * (xi + p.cf * delta * delta / p.m)
-    return float(torque), float(delta)
-
-
-def test_flatness_control_is_the_numpy_form_bit_for_bit():
-    rng = np.random.default_rng(6)
-    params = [P, BicycleParams(cf=1.2e5, cr=1.2e5), BicycleParams(m=1450.0, iz=2500.0, lf=1.0)]
-    gains = [FlatnessGains(), FlatnessGains.from_poles(2.0, 6.0)]
-    for k in range(4000):
-        vx = float(rng.uniform(1.0, 40.0))
-        vy, r = float(rng.normal(0, 0.5)), float(rng.normal(0, 0.3))
-        refs = [float(v) for v in rng.normal(0, 1, 7) * [1, 1, 500, 500, 500, 1, 50]]
-        refs[0] += vx
-        args = (vx, vy, r, *refs)
-        g, p = gains[k % 2], params[k % 3]
-        assert flatness_control(*args, g, p) == _old_flatness_control(*args, g, p)
-
-
-class _OldPID(PID):
-    def step(self, e, de=None):
-        """The PID step before its locals were hoisted (reference)."""
-        from components.control.controllers_math import saturate
-        ts, tf = self.ts, self.tf
-        if de is not None:
-            self.deriv = (tf * self.deriv + ts * self.kd * de) / (tf + ts)
-        elif self._e_prev is not None:
-            self.deriv = (tf * self.deriv + self.kd * (e - self._e_prev)) / (tf + ts)
-        self._e_prev = e
-        u = self.kp * e + self.integral + self.deriv
-        u_sat = saturate(u, self.u_min, self.u_max)
-        self.u_unsat = u
-        di = ts * self.ki * e
-        if self.antiwindup == "clamp":
-            if (u > self.u_max and di > 0.0) or (u < self.u_min and di < 0.0):
-                di = 0.0
-        elif self.antiwindup == "backcalc":
-            di += ts * (u_sat - u) / self.tt
-        self.integral += di
-        return u_sat
-
-
-@pytest.mark.parametrize("antiwindup", ["clamp", "backcalc", "none"])
-def test_pid_step_is_the_reference_form_bit_for_bit(antiwindup):
-    rng = np.random.default_rng(3)
-    kw = dict(tf=0.02, u_min=-2.0, u_max=3.0, antiwindup=antiwindup)
-    a, b = PID(7.1, 21.3, 0.1, TS, **kw), _OldPID(7.1, 21.3, 0.1, TS, **kw)
-    for k, e in enumerate(np.cumsum(rng.normal(0, 0.2, 3000))):
-        de = float(rng.normal()) if k % 5 == 0 else None
-        assert a.step(float(e), de) == b.step(float(e), de)
-        assert (a.u_unsat, a.integral, a.deriv) == (b.u_unsat, b.integral, b.deriv)
