@@ -1,323 +1,351 @@
-"""Runtime benchmarks, measured side by side in one run.
+"""Runtime benchmarks: the working tree against a baseline commit, side by side in one run.
 
-    python bench/run.py            # everything (about a minute)
-    python bench/run.py --quick    # fewer ticks and repeats
+    python bench/run.py --baseline REV               # working tree vs REV, 5 repeats (~30 min)
+    python bench/run.py --baseline HEAD~1 --quick    # shorter runs, 2 repeats
+    python bench/run.py --baseline REV --only sil_realtime_factor_single,loop_hz_multi
+    python bench/run.py                              # the working tree alone (3 repeats)
 
-Prints a table and, as its last line, one JSON object with the medians:
-raw_zenoh_roundtrip_us (and _tuned), runtime_roundtrip_us, loop_hz_multi (and _pinned),
-loop_hz_single, recorder_msgs_per_s, sil_realtime_factor_single/_multi, step_us per component,
-and the ratios. Benchmarks are never timed assertions in tests: this is where speed is measured.
+With --baseline, REV is checked out into a temporary git worktree (removed at the end, on
+Ctrl-C or failure too).  Every measurement of bench/measures.py then runs for both trees,
+interleaved (A B, then B A on the next repeat), each in fresh subprocesses with
+PYTHONPATH=<tree> and cwd=<tree>, through the command line only (`python -m dataflow run ...`),
+so any version with the same flags can be measured.  The benchmarks that need dataflow's
+internals (bench/inprocess.py) then run for the working tree alone, in the same table.
+
+The table gives, per key: the median over the repeats for the working tree ("work") and the
+baseline ("base"), ratio = work / base, which way is better (a rate or factor: higher; a time:
+lower), and min/max.  A measurement that fails on one tree prints its error and the run goes on.
+The last line of stdout is one JSON object: {"work": medians, "base": medians, "ratio": ...}.
+A speed claim on this machine is such a ratio, never an absolute figure from another hour.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pathlib
 import platform
+import shutil
+import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "bench"))
+BENCH = pathlib.Path(__file__).resolve().parent
+ROOT = BENCH.parent
+sys.path.insert(0, str(BENCH))
 
-from dataflow.graph import parse_graph  # noqa: E402
-from dataflow.single import run_single  # noqa: E402
-from dataflow.supervisor import run_multi  # noqa: E402
+import measures as M  # noqa: E402  (bench/measures.py: no dataflow imports)
 
-PINGPONG = """\
-name: pingpong
-clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
-record: false
-components:
-  ping: {{type: bench.loop_kit:Ping, inputs: {{back: {{from: pong/out, delay: 1}}}}}}
-  pong: {{type: bench.loop_kit:Pong, inputs: {{inp: ping/out}}}}
-"""
-
-PLANT_LOOP = """\
-name: loop
-clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
-record: false
-{cpus}
-components:
-  setpoint: {{type: components.demo:Setpoint, process: plant}}
-  plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}, process: plant}}
-  controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}}}
-"""
-
-BURST = """\
-name: burst
-clock: {{period: 1ms, duration: {ticks}ms}}
-record: {{topics: ["*"], process: {rec_process}}}
-components:
-  burst: {{type: bench.loop_kit:Burst}}
-"""
-
-
-def _graph(text: str, **kw) -> object:
-    return parse_graph(text.format(**kw), file="bench", base_dir=ROOT)
+KEYS = {   # key -> (unit, "higher" or "lower" is better, what)
+    "sil_realtime_factor_single": ("x", "higher", "graphs/sil.yaml, --single-process, recording every topic"),
+    "sil_realtime_factor_single_norecord": ("x", "higher", "the same, --no-record"),
+    "sil_realtime_factor_multi": ("x", "higher", "graphs/sil.yaml, worker processes, recording"),
+    "replay_realtime_factor": ("x", "higher", "replay of a SIL log --through sil.yaml (estimator+MFC+recorder)"),
+    "loop_hz_multi": ("Hz", "higher", "plant <-> PI controller at 1 ms, 2 workers + the clock"),
+    "loop_hz_multi_pinned": ("Hz", "higher", "the same, both workers on CPU 0 (cpus:)"),
+    "loop_hz_single": ("Hz", "higher", "the same loop, --single-process"),
+    "runtime_roundtrip_us": ("us", "lower", "ping/pong components, 2 worker processes"),
+    "recorder_msgs_per_s": ("msg/s", "higher", "8 topics a tick into the recorder, 1 process, lossless"),
+    "recorder_msgs_per_s_remote": ("msg/s", "higher", "the same, the recorder in its own process"),
+    "startup_floor_s": ("s", "lower", 'python -c "import numpy, zenoh, mcap, yaml"'),
+    "startup_validate_s": ("s", "lower", "dataflow validate graphs/sil.yaml"),
+    "startup_run_single_s": ("s", "lower", "dataflow run graphs/sil.yaml --duration 50ms --no-record --single-process"),
+    "startup_run_multi_s": ("s", "lower", "the same, multi-process"),
+    "startup_validate_x": ("x", "lower", "startup_validate_s / startup_floor_s (same repeat)"),
+    "startup_run_single_x": ("x", "lower", "startup_run_single_s / startup_floor_s"),
+    "startup_run_multi_x": ("x", "lower", "startup_run_multi_s / startup_floor_s"),
+    "raw_zenoh_roundtrip_us": ("us", "lower", "bare zenoh ping-pong, 2 processes, default config (floor)"),
+    "raw_zenoh_roundtrip_tuned_us": ("us", "lower", "the same, lowlatency + handover (the runtime's config)"),
+    "recorder_writer_msgs_per_s": ("msg/s", "higher", "the recorder's write path alone"),
+    "loop_hz_two_hosts_router": ("Hz", "higher", "the loop, two hosts meeting through dataflow router"),
+    "sil_three_hosts_realtime_factor": ("x", "higher", "sil.yaml on 3 hosts via a router"),
+    "sil_three_hosts_tick_latency_us": ("us", "lower", "the same: wall time per tick"),
+    "compare_msgs_per_s": ("msg/s", "higher", "dataflow compare of two SIL logs"),
+}
+PREFIXES = {"step_us.": ("us", "lower", "step() alone, median over the run (bench/probe_steps.py)"),
+            "tick_us.": ("us", "lower", "Node.run_tick: step + the runtime's input/publish work")}
+GATE = ("sil_realtime_factor_single", "sil_realtime_factor_multi", "loop_hz_multi")   # >= 0.95x base
+GATE_RATIO = 0.95
 
 
-PINNED = "cpus: {{plant: [0], controller: [0]}}"
+def key_info(key: str) -> tuple[str, str, str]:
+    if key in KEYS:
+        return KEYS[key]
+    for p, info in PREFIXES.items():
+        if key.startswith(p):
+            return info
+    return ("", "higher", "")
 
 
-def loop_hz(text: str, ticks: int, multi: bool, cpus: str = "") -> float:
-    g = _graph(text, ticks=ticks, cpus=cpus.replace("{{", "{").replace("}}", "}"))
-    r = (run_multi if multi else run_single)(g, progress=False)
-    assert r.status == "completed", r.error
-    return r.ticks / r.wall_s
+# ---------------------------------------------------------------- the trees
+
+def git(*args: str) -> str:
+    p = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"error: git {' '.join(args)}: {(p.stderr.strip().splitlines() or ['failed'])[-1]}")
+    return p.stdout.strip()
 
 
-def recorder_rate(ticks: int, remote: bool) -> float:
-    with tempfile.TemporaryDirectory() as d:
-        g = _graph(BURST, ticks=ticks, rec_process="rec" if remote else "burst")
-        path = pathlib.Path(d) / "b.mcap"
-        r = (run_multi if remote else run_single)(g, record_path=path, progress=False)
-        assert r.status == "completed", r.error
-        from dataflow.log import log_info
-        n = log_info(path).messages
-        assert n == 8 * r.ticks, (n, r.ticks)   # lossless
-        return n / r.wall_s
+def work_tree() -> M.Tree:
+    head = git("rev-parse", "--short=10", "HEAD")
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return M.Tree("work", ROOT, head + (" + uncommitted changes" if dirty else ""))
 
 
-def recorder_writer_rate(n_msgs: int) -> float:
-    """The recorder component alone: its step writing pre-built samples (the writer path)."""
-    from dataflow.component import Inputs
-    from dataflow.record import Recorder
-    from dataflow.sample import Sample
-    from loop_kit import Count
-    with tempfile.TemporaryDirectory() as d:
-        rec = Recorder("recorder", Recorder.Params(path=pathlib.Path(d) / "w.mcap"))
-        topics = {f"burst/o{i}": Count for i in range(8)}
-        from dataflow.component import Input
-        rec.inputs_spec = {t: Input(None, "fifo") for t in topics}
-        rec.run_info({"topics": topics, "metadata": {}})
-        rec.setup()
-        per_tick = [Sample(0, 0, Count(n=i)) for i in range(8)]
-        ticks = n_msgs // 8
-        t0 = time.perf_counter()
-        for k in range(ticks):
-            samples = [Sample(k, k, s.value) for s in per_tick]
-            rec.step(k, Inputs({t: [samples[i]] for i, t in enumerate(topics)}))
-        rec.teardown()
-        return ticks * 8 / (time.perf_counter() - t0)
-
-
-def sil_factor(multi: bool, seconds: float) -> float:
-    """Simulated seconds per wall second of graphs/sil.yaml (recording on, as a user runs it)."""
-    from dataflow.graph import load_graph
-    with tempfile.TemporaryDirectory() as d:
-        g = load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={seconds}s"])
-        r = (run_multi if multi else run_single)(g, record_path=pathlib.Path(d) / "s.mcap", progress=False)
-        assert r.status == "completed", r.error
-        return r.realtime_factor
-
-
-def replay_and_compare(seconds: float) -> tuple[float, float]:
-    """Open-loop replay of a SIL log through the MFC (single process): simulated s per wall s;
-    and `compare` of two such logs: messages (both logs) per second."""
-    from dataflow.compare import compare_logs
-    from dataflow.graph import load_graph
-    from dataflow.log import log_info
-    from dataflow.replay import replay_graph
-    with tempfile.TemporaryDirectory() as d:
-        a, b = pathlib.Path(d) / "a.mcap", pathlib.Path(d) / "b.mcap"
-        run_single(load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={seconds}s"]), record_path=a,
-                   progress=False)
-        g = replay_graph(a, through=ROOT / "graphs" / "sil.yaml", replace=["vehicle", "observer", "reference"])
-        r = run_single(g, record_path=b, progress=False)
-        assert r.status == "completed", r.error
-        n = log_info(a).messages + log_info(b).messages
-        t0 = time.perf_counter()
-        compare_logs(a, b)
-        return r.realtime_factor, n / (time.perf_counter() - t0)
-
-
-HOSTS_LOOP = """\
-name: loop-hosts
-clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
-record: false
-hosts:
-  sim: {{connect: [tcp/127.0.0.1:{port}]}}
-  ctl: {{connect: [tcp/127.0.0.1:{port}]}}
-clock_host: sim
-components:
-  setpoint: {{type: components.demo:Setpoint, process: plant}}
-  plant: {{type: components.demo:FirstOrderPlant, inputs: {{u: {{from: controller/u, delay: 1}}}}, process: plant}}
-  controller: {{type: components.demo:PIController, inputs: {{measured: plant/y, setpoint: setpoint/r}}, host: ctl}}
-"""
-
-
-def _router(port: int):
-    import subprocess
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.Popen([sys.executable, "-m", "dataflow", "router", "--listen", f"tcp/127.0.0.1:{port}"],
-                         stdout=subprocess.PIPE, text=True, env=env)
-    r.stdout.readline()
-    return r
-
-
-def _follower(graph_path: pathlib.Path, host: str):
-    import subprocess
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-m", "dataflow", "run", str(graph_path), "--host", host],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-
-
-def hosts_loop_hz(ticks: int) -> float:
-    """The plant <-> controller loop with the two sides on two hosts meeting through a router."""
-    from dataflow.transport import free_port
-    port = free_port()
-    router = _router(port)
+@contextlib.contextmanager
+def baseline_tree(rev: str):
+    """REV checked out (detached) into a temporary git worktree, removed when the block ends."""
+    p = subprocess.run(["git", "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"], cwd=ROOT,
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"error: --baseline {rev}: not a commit of the repository at {ROOT}")
+    full = p.stdout.strip()
+    where = pathlib.Path(tempfile.mkdtemp(prefix="dataflow-bench-base-"))
     try:
-        with tempfile.TemporaryDirectory() as d:
-            gp = pathlib.Path(d) / "g.yaml"
-            gp.write_text(HOSTS_LOOP.format(ticks=ticks, port=port))
-            f = _follower(gp, "ctl")
-            r = run_multi(parse_graph(gp.read_text(), file=str(gp), base_dir=ROOT), host="sim", progress=False)
-            f.wait(30)
-            assert r.status == "completed", r.error
-            return r.ticks / r.wall_s
+        git("worktree", "add", "--detach", str(where), full)
+        yield M.Tree("base", where, full[:10])
     finally:
-        router.terminate()
-        router.wait(10)
+        subprocess.run(["git", "worktree", "remove", "--force", str(where)], cwd=ROOT, capture_output=True)
+        shutil.rmtree(where, ignore_errors=True)
+        subprocess.run(["git", "worktree", "prune"], cwd=ROOT, capture_output=True)
 
 
-def sil_three_hosts(seconds: float) -> tuple[float, float]:
-    """graphs/sil.yaml with its placement groups on three hosts meeting through a router:
-    (real-time factor, wall time per tick [us], i.e. the end-to-end latency of one lockstep tick)."""
-    import yaml
-    from dataflow.transport import free_port
-    port = free_port()
-    router = _router(port)
-    data = yaml.safe_load((ROOT / "graphs" / "sil.yaml").read_text())
-    data["hosts"] = {h: {"connect": [f"tcp/127.0.0.1:{port}"]} for h in ("simhost", "ctlhost", "loghost")}
-    data["clock_host"] = "simhost"
-    for name, c in data["components"].items():
-        c["host"] = {"sim": "simhost", "control": "ctlhost"}.get(c.get("process", name), "simhost")
-    data["record"]["host"] = "loghost"
-    data["record"]["process"] = "logger"
-    data["clock"]["duration"] = f"{seconds}s"
-    gp = ROOT / "graphs" / f"_bench_three_hosts_{os.getpid()}.yaml"   # beside sil.yaml: its data paths
-    gp.write_text(yaml.safe_dump(data, sort_keys=False))
+def prepare(tree: M.Tree) -> None:
+    """Check that the tree's own code is what its subprocesses import; byte-compile it and
+    fill numba's cache (a fresh worktree compiles for seconds on its first run)."""
+    where = M.run_py(tree, ["-c", "import dataflow, components; print(dataflow.__file__)"]).stdout.strip()
+    if not pathlib.Path(where).resolve().is_relative_to(tree.path.resolve()):
+        raise SystemExit(f"error: {tree.label} tree {tree.path} imports dataflow from {where}")
+    M.run_py(tree, ["-m", "compileall", "-q", "dataflow", "components", "bench"])
+    M.run_py(tree, [str(BENCH / "probe_steps.py"), "--duration", "1s", *M.PROBE_GRAPHS])
+
+
+# ---------------------------------------------------------------- choosing and running
+
+def wanted(keys: tuple[str, ...], only: list[str]) -> bool:
+    return not only or any(k == o or (k.endswith(".") and o.startswith(k)) or o == k.rstrip(".")
+                           for k in keys for o in only)
+
+
+def chosen(only: list[str]) -> list[M.Measure]:
+    return [m for m in M.MEASURES if m.name in only or wanted(m.keys, only)]
+
+
+def run_interleaved(trees: list[M.Tree], measures: list[M.Measure], plan: M.Plan, repeats: int,
+                    scratch: pathlib.Path) -> tuple[dict, dict, list[str]]:
+    """Every measure for every tree, N times, the trees' order alternating per repeat.
+    Returns ({tree: {key: [values]}}, {tree: {measure: [errors]}}, log check notes)."""
+    values = {t.label: {} for t in trees}
+    errors = {t.label: {} for t in trees}
+    notes = []
+    for r in range(repeats):
+        order = trees if r % 2 == 0 else trees[::-1]
+        shared = {t.label: {} for t in trees}
+        for m in measures:
+            for t in order:
+                t0 = time.perf_counter()
+                try:
+                    got = m.fn(t, plan, scratch / f"{t.label}{r}", shared[t.label])
+                except M.BenchError as exc:
+                    errors[t.label].setdefault(m.name, []).append(str(exc))
+                    print(f"  error: {m.name} ({t.label}, repeat {r + 1}): {exc}", file=sys.stderr)
+                    continue
+                for k, v in got.items():
+                    values[t.label].setdefault(k, []).append(v)
+                print(f"  repeat {r + 1}/{repeats} {t.label}: {m.name} {time.perf_counter() - t0:.1f} s",
+                      file=sys.stderr)
+        notes.append(check_logs(shared, r))
+        shutil.rmtree(scratch, ignore_errors=True)
+    return values, errors, [n for n in notes if n is not None]
+
+
+def check_logs(shared: dict, r: int) -> str:
+    """Do both trees' SIL logs of this repeat hold the same messages? '' if so, a note if not,
+    None when there are not two logs to compare."""
+    logs = [s.get("sil_log") for s in shared.values()]
+    if len(logs) != 2 or None in logs:
+        return None
     try:
-        fs = [_follower(gp, h) for h in ("ctlhost", "loghost")]
-        r = run_multi(parse_graph(gp.read_text(), file=str(gp), base_dir=gp.parent), host="simhost", progress=False)
-        for f in fs:
-            f.wait(30)
-        assert r.status == "completed", r.error
-        return r.realtime_factor, r.wall_s / r.ticks * 1e6
-    finally:
-        gp.unlink()
-        router.terminate()
-        router.wait(10)
+        diff = M.same_messages(*logs)
+    except Exception as exc:     # noqa: BLE001 - a check, not a measurement: say it and go on
+        return f"repeat {r + 1}: the SIL logs could not be compared: {type(exc).__name__}: {exc}"
+    return f"repeat {r + 1}: the SIL logs differ: {diff}" if diff else ""
 
 
-def step_costs(ticks: int = 4000) -> dict[str, float]:
-    """Median cost of one step [us] of each SIL component, from a recorded run's samples."""
-    from dataflow.graph import load_graph
-    from dataflow.runtime import build_nodes
-    from dataflow.executor import Executor
-    g = load_graph(ROOT / "graphs" / "sil.yaml", [f"clock.duration={ticks * 5}ms"]).without_recorder()
-    nodes = build_nodes(g)
-    ex = Executor(nodes, g.clock.n_ticks)
-    ex.connect_local()
-    for n in nodes:
-        n.comp.setup()
-        n.comp.reset()
-    from loop_kit import run_tick_ns
-    return {k: statistics.median(v) / 1e3 for k, v in run_tick_ns(nodes, ex).items()}
+def run_inprocess(quick: bool, repeats: int, only: list[str]) -> tuple[dict, dict]:
+    """bench/inprocess.py for the working tree: ({key: [values]}, {measure: [errors]})."""
+    args = [str(BENCH / "inprocess.py"), "--repeats", str(repeats)]
+    args += ["--quick"] if quick else []
+    args += ["--only", ",".join(only)] if only else []
+    try:
+        done = M.run_py(work_tree(), args, timeout=3 * 3600)
+        got = json.loads(done.stdout.strip().splitlines()[-1])
+    except (M.BenchError, ValueError, IndexError) as exc:
+        print(f"  error: bench/inprocess.py: {exc}", file=sys.stderr)
+        return {}, {"inprocess": [str(exc)]}
+    for name, errs in got["errors"].items():
+        for e in errs:
+            print(f"  error: {name} (work): {e}", file=sys.stderr)
+    return got["values"], got["errors"]
 
 
-def med(xs):
-    return statistics.median(xs)
+# ---------------------------------------------------------------- the table
+
+def med(xs: list[float]) -> float | None:
+    return statistics.median(xs) if xs else None
+
+
+def fmt(x: float | None) -> str:
+    if x is None:
+        return "-"
+    return f"{x:.3g}" if abs(x) < 10 else f"{x:.1f}" if abs(x) < 1000 else f"{x:.0f}"
+
+
+def span(xs: list[float]) -> str:
+    return f"{fmt(min(xs))}..{fmt(max(xs))}" if xs else "-"
+
+
+def ordered_keys(values: dict) -> list[str]:
+    seen = {k for per in values.values() for k in per}
+    known = [k for k in KEYS if k in seen]
+    return known + sorted(seen - set(known))
+
+
+def ratios(work: dict, base: dict) -> dict[str, float]:
+    return {k: work[k] / base[k] for k in work if work.get(k) and base.get(k)}
+
+
+def verdict(key: str, ratio: float | None) -> str:
+    """'better' / 'worse' beyond 5 %, else 'same', in the key's own direction."""
+    if ratio is None:
+        return ""
+    gain = ratio if key_info(key)[1] == "higher" else 1 / ratio
+    return "better" if gain > 1.05 else "worse" if gain < 1 / 1.05 else "same"
+
+
+def print_table(values: dict, trees: list[M.Tree], repeats: int) -> None:
+    labels = [t.label for t in trees]
+    medians = {lab: {k: med(v) for k, v in values[lab].items()} for lab in labels}
+    rat = ratios(medians["work"], medians["base"]) if "base" in medians else {}
+    for t in trees:
+        print(f"{t.label} = {t.rev} ({t.path})")
+    if "base" in medians:
+        print(f"{repeats} repeats, the trees interleaved (order alternating), medians; ratio = work / base, "
+              f"'better' in the key's direction (rates and factors: higher; times: lower), 'same' within 5 %")
+    else:
+        print(f"{repeats} repeats, the measurements interleaved, medians")
+    head = f"{'key':<38} {'work':>9}" + (f" {'base':>9} {'ratio':>7} {'':<6}" if rat or "base" in medians else "")
+    print(head + f" {'work min..max':>17}" + (f" {'base min..max':>17}" if "base" in medians else "") + "  unit  better")
+    for k in ordered_keys(values):
+        unit, better, _ = key_info(k)
+        row = f"{k:<38} {fmt(medians['work'].get(k)):>9}"
+        if "base" in medians:
+            r = rat.get(k)
+            row += f" {fmt(medians['base'].get(k)):>9} {('%.3f' % r) if r else '-':>7} {verdict(k, r):<6}"
+        row += f" {span(values['work'].get(k, [])):>17}"
+        if "base" in medians:
+            row += f" {span(values['base'].get(k, [])):>17}"
+        print(row + f"  {unit:<5} {better}")
+
+
+def gate_lines(values: dict) -> list[str]:
+    """The issue's no-speed-lost check: each GATE key at least 0.95x the baseline."""
+    out = []
+    for k in GATE:
+        w, b = med(values["work"].get(k, [])), med(values["base"].get(k, []))
+        if w is None or b is None:
+            out.append(f"{k}: not measured on both trees")
+        else:
+            out.append(f"{k}: {w / b:.3f}x the baseline ({'ok' if w / b >= GATE_RATIO else 'LOST SPEED'}, "
+                       f"needs >= {GATE_RATIO})")
+    return out
+
+
+def summary(values: dict, errors: dict, trees: list[M.Tree], repeats: int, notes: list[str],
+            load: dict) -> dict:
+    medians = {lab: {k: round(med(v), 4) for k, v in per.items() if v} for lab, per in values.items()}
+    res = {"work": medians["work"], "work_rev": trees[0].rev}
+    if "base" in medians:
+        res.update(base=medians["base"], base_rev=trees[1].rev,
+                   ratio={k: round(r, 4) for k, r in ratios(medians["work"], medians["base"]).items()},
+                   sil_logs_identical=(not any(notes)) if notes else None)
+    rt, raw = medians["work"].get("runtime_roundtrip_us"), medians["work"].get("raw_zenoh_roundtrip_us")
+    if rt and raw:
+        res["runtime_over_raw"] = round(rt / raw, 3)
+    res.update(errors={lab: {m: len(e) for m, e in per.items()} for lab, per in errors.items() if per},
+               repeats=repeats, load=load, date=time.strftime("%Y-%m-%d %H:%M"),
+               machine=f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}")
+    return res
+
+
+# ---------------------------------------------------------------- main
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", metavar="REV", help="a git revision to measure beside the working tree")
+    ap.add_argument("--repeats", type=int, default=None, help="repeats per tree (default 5 with --baseline, "
+                    "else 3; 2 with --quick)")
+    ap.add_argument("--quick", action="store_true", help="shorter runs and 2 repeats")
+    ap.add_argument("--only", default="", metavar="KEY,...", help="measure only these keys (or "
+                    "measurement names, or step_us / tick_us)")
+    args = ap.parse_args(argv)
+    if args.repeats is not None and args.repeats < 1:
+        ap.error(f"--repeats: must be at least 1, got {args.repeats}")
+    args.only = [o.strip() for o in args.only.split(",") if o.strip()]
+    names = {m.name for m in M.MEASURES} | set(KEYS) | {p.rstrip(".") for p in PREFIXES}
+    bad = [o for o in args.only if o not in names and not any(o.startswith(p) for p in PREFIXES)]
+    if bad:
+        ap.error(f"--only: unknown key {bad[0]!r} (keys: {', '.join(sorted(names))})")
+    return args
+
+
+def on_signal(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def measure(args, trees: list[M.Tree]) -> int:
+    reps = args.repeats or (2 if args.quick else 5 if args.baseline else 3)
+    plan = M.Plan.quick() if args.quick else M.Plan()
+    load = {"before": [round(x, 2) for x in os.getloadavg()]}
+    for t in trees:
+        print(f"preparing {t.label} ({t.rev})", file=sys.stderr)
+        prepare(t)
+    with tempfile.TemporaryDirectory(prefix="dataflow-bench-") as tmp:
+        values, errors, notes = run_interleaved(trees, chosen(args.only), plan, reps, pathlib.Path(tmp))
+    ip_values, ip_errors = run_inprocess(args.quick, reps, args.only)
+    values["work"].update(ip_values)
+    errors["work"].update(ip_errors)
+    load["after"] = [round(x, 2) for x in os.getloadavg()]
+    print_table(values, trees, reps)
+    for line in (gate_lines(values) if args.baseline else []) + [n for n in notes if n]:
+        print(line)
+    if notes:
+        print(f"SIL logs of the two trees compared in {len(notes)} repeat(s): "
+              f"{sum(not n for n in notes)} with the same messages")
+    print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f} before, {:.2f} {:.2f} {:.2f} after".format(
+        *load["before"], *load["after"]))
+    print(json.dumps(summary(values, errors, trees, reps, notes, load)))
+    return 0
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--repeats", type=int, default=None)
-    args = ap.parse_args(argv)
-    reps = args.repeats or (2 if args.quick else 3)
-    ticks_multi = 3000 if args.quick else 10000
-    ticks_single = 20000 if args.quick else 100000
-    from zenoh_raw import RECOMMENDED, run_raw_roundtrip
-    raw, raw_t, rt, lm, lmp, ls, rec_local, rec_remote, rec_writer = [], [], [], [], [], [], [], [], []
-    sil_s, sil_m, rep, cmp_, hosts, sil3, sil3_lat = [], [], [], [], [], [], []
-    sil_seconds = 10.0 if args.quick else 53.0
-    for _ in range(reps):     # interleaved, so drift on this shared machine hits all alike
-        raw.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200)["raw_zenoh_roundtrip_us"])
-        raw_t.append(run_raw_roundtrip(n=ticks_multi // 2, warmup=200, variant=RECOMMENDED)["raw_zenoh_roundtrip_us"])
-        rt.append(1e6 / loop_hz(PINGPONG, ticks_multi, multi=True))
-        lm.append(loop_hz(PLANT_LOOP, ticks_multi, multi=True))
-        lmp.append(loop_hz(PLANT_LOOP, ticks_multi, multi=True, cpus=PINNED))
-        ls.append(loop_hz(PLANT_LOOP, ticks_single, multi=False))
-        rec_local.append(recorder_rate(ticks_single // 4, remote=False))
-        rec_remote.append(recorder_rate(ticks_multi, remote=True))
-        rec_writer.append(recorder_writer_rate(200_000 if not args.quick else 50_000))
-        sil_s.append(sil_factor(False, sil_seconds))
-        sil_m.append(sil_factor(True, sil_seconds))
-        hosts.append(hosts_loop_hz(ticks_multi))
-        f3, l3 = sil_three_hosts(10.0 if args.quick else 30.0)
-        sil3.append(f3)
-        sil3_lat.append(l3)
-        f, c = replay_and_compare(10.0 if args.quick else 60.0)
-        rep.append(f)
-        cmp_.append(c)
-    costs = step_costs(2000 if args.quick else 6000)
-    res = {
-        "raw_zenoh_roundtrip_us": round(med(raw), 1),
-        "raw_zenoh_roundtrip_tuned_us": round(med(raw_t), 1),
-        "runtime_roundtrip_us": round(med(rt), 1),
-        "runtime_over_raw": round(med(rt) / med(raw), 3),
-        "runtime_over_raw_tuned": round(med(rt) / med(raw_t), 3),
-        "loop_hz_multi": round(med(lm)),
-        "loop_hz_multi_pinned": round(med(lmp)),
-        "loop_hz_single": round(med(ls)),
-        "recorder_msgs_per_s": round(med(rec_local)),
-        "recorder_msgs_per_s_remote": round(med(rec_remote)),
-        "recorder_writer_msgs_per_s": round(med(rec_writer)),
-        "sil_realtime_factor_single": round(med(sil_s), 1),
-        "sil_realtime_factor_multi": round(med(sil_m), 1),
-        "loop_hz_two_hosts_router": round(med(hosts)),
-        "sil_three_hosts_realtime_factor": round(med(sil3), 1),
-        "sil_three_hosts_tick_latency_us": round(med(sil3_lat), 1),
-        "replay_realtime_factor": round(med(rep), 1),
-        "compare_msgs_per_s": round(med(cmp_)),
-        "step_us": {k: round(v, 2) for k, v in costs.items()},
-        "repeats": reps,
-        "machine": f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}",
-        "date": time.strftime("%Y-%m-%d"),
-    }
-    rows = [
-        ("raw_zenoh_roundtrip_us", "bare zenoh ping-pong, 2 processes, default config", raw, "us"),
-        ("raw_zenoh_roundtrip_tuned_us", "the same, lowlatency + handover (the runtime's config)", raw_t, "us"),
-        ("runtime_roundtrip_us", "ping/pong components, 2 worker processes", rt, "us"),
-        ("loop_hz_multi", "plant <-> PI controller, 2 workers + clock", lm, "Hz"),
-        ("loop_hz_multi_pinned", "the same, both workers on CPU 0 (cpus:)", lmp, "Hz"),
-        ("loop_hz_single", "the same loop, --single-process", ls, "Hz"),
-        ("recorder_msgs_per_s", "8 topics/tick into the recorder, 1 process", rec_local, "msg/s"),
-        ("recorder_msgs_per_s_remote", "the same, recorder in its own process", rec_remote, "msg/s"),
-        ("recorder_writer_msgs_per_s", "the recorder's write path alone", rec_writer, "msg/s"),
-        ("sil_realtime_factor_single", f"graphs/sil.yaml, {sil_seconds:g} s, --single-process", sil_s, "x"),
-        ("sil_realtime_factor_multi", f"graphs/sil.yaml, {sil_seconds:g} s, 3 workers", sil_m, "x"),
-        ("loop_hz_two_hosts_router", "the loop, two hosts meeting through dataflow router", hosts, "Hz"),
-        ("sil_three_hosts_tick_latency_us", "sil.yaml on 3 hosts via a router: wall time per tick", sil3_lat, "us"),
-        ("replay_realtime_factor", "open-loop replay of a SIL log through the MFC, 1 process", rep, "x"),
-        ("compare_msgs_per_s", "dataflow compare of two SIL logs", cmp_, "msg/s"),
-    ]
-    print(f"{'metric':<28} {'median':>12} {'min':>12} {'max':>12}  unit   what")
-    for key, what, xs, unit in rows:
-        print(f"{key:<28} {med(xs):>12.1f} {min(xs):>12.1f} {max(xs):>12.1f}  {unit:<6} {what}")
-    print(f"runtime / raw round trip: {res['runtime_over_raw']:.3f} (default config), "
-          f"{res['runtime_over_raw_tuned']:.3f} (same config as the runtime)")
-    print("step cost [us, median]: " + ", ".join(f"{k} {v:.1f}" for k, v in costs.items()))
-    print(json.dumps(res))
-    return 0
+    args = parse_args(argv)
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGHUP, on_signal)
+    try:
+        if args.baseline is None:
+            return measure(args, [work_tree()])
+        with baseline_tree(args.baseline) as base:
+            return measure(args, [work_tree(), base])
+    except KeyboardInterrupt:
+        print("interrupted: the temporary worktree is removed", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ What it measures: the round trip of one small sample, process A (pinger, listens
 process B (echo, connects) -> A, peer to peer over tcp/127.0.0.1, reliable, congestion
 control BLOCK, multicast scouting off, scouting/delay 0, shared memory off.
 Both sides run in processes started with multiprocessing "spawn"; the parent never opens
-a zenoh session, so it can be imported from bench/run.py safely.
+a zenoh session, so it can be imported from bench/inprocess.py safely.
 
     python bench/zenoh_raw.py              # all variants side by side, 3 interleaved repeats
     python bench/zenoh_raw.py --quick      # baseline only
