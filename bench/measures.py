@@ -45,7 +45,7 @@ class Plan:
     loop_ticks_multi: int = 20000
     loop_ticks_single: int = 100000   # 20000 single-process ticks take ~0.3 s: too short for 2 decimals
     pingpong_ticks: int = 10000
-    burst_ticks_local: int = 25000
+    burst_ticks_local: int = 50000   # 0.01 s of the end line's wall: < 0.5 %
     burst_ticks_remote: int = 10000
     probe_s: float = 20.0       # step-cost runs [s simulated]
 

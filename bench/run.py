@@ -277,6 +277,7 @@ def summary(values: dict, errors: dict, trees: list[M.Tree], repeats: int, notes
     rt, raw = medians["work"].get("runtime_roundtrip_us"), medians["work"].get("raw_zenoh_roundtrip_us")
     if rt and raw:
         res["runtime_over_raw"] = round(rt / raw, 3)
+    res["samples"] = {lab: {k: [round(x, 4) for x in v] for k, v in per.items()} for lab, per in values.items()}
     res.update(errors={lab: {m: len(e) for m, e in per.items()} for lab, per in errors.items() if per},
                repeats=repeats, load=load, date=time.strftime("%Y-%m-%d %H:%M"),
                machine=f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}")
