@@ -3,6 +3,7 @@
     python bench/run.py --baseline REV               # working tree vs REV, 5 repeats (~30 min)
     python bench/run.py --baseline HEAD~1 --quick    # shorter runs, 2 repeats
     python bench/run.py --baseline REV --only sil_realtime_factor_single,loop_hz_multi
+    python bench/run.py --baseline HEAD --quick      # A/A: how far apart identical code lands here
     python bench/run.py                              # the working tree alone (3 repeats)
 
 With --baseline, REV is checked out into a temporary git worktree (removed at the end, on
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import pathlib
@@ -136,32 +138,49 @@ def chosen(only: list[str]) -> list[M.Measure]:
     return [m for m in M.MEASURES if m.name in only or wanted(m.keys, only)]
 
 
+@dataclasses.dataclass
+class Results:
+    values: dict = dataclasses.field(default_factory=dict)   # tree -> key -> [one value a repeat]
+    errors: dict = dataclasses.field(default_factory=dict)   # tree -> measure -> [messages]
+    paired: dict = dataclasses.field(default_factory=dict)   # key -> [work / base within a repeat]
+    notes: list = dataclasses.field(default_factory=list)    # a repeat's SIL log check: '' same
+
+    def add_repeat(self, got: dict) -> None:
+        """One repeat's {tree: {key: value}}; pairs the trees' values of the same repeat."""
+        for label, per in got.items():
+            for k, v in per.items():
+                self.values.setdefault(label, {}).setdefault(k, []).append(v)
+        if "base" in got:
+            for k in got["work"].keys() & got["base"].keys():
+                if got["base"][k]:
+                    self.paired.setdefault(k, []).append(got["work"][k] / got["base"][k])
+
+
 def run_interleaved(trees: list[M.Tree], measures: list[M.Measure], plan: M.Plan, repeats: int,
-                    scratch: pathlib.Path) -> tuple[dict, dict, list[str]]:
-    """Every measure for every tree, N times, the trees' order alternating per repeat.
-    Returns ({tree: {key: [values]}}, {tree: {measure: [errors]}}, log check notes)."""
-    values = {t.label: {} for t in trees}
-    errors = {t.label: {} for t in trees}
-    notes = []
+                    scratch: pathlib.Path) -> Results:
+    """Every measure for every tree, N times, the trees' order alternating per repeat."""
+    res = Results({t.label: {} for t in trees}, {t.label: {} for t in trees})
     for r in range(repeats):
         order = trees if r % 2 == 0 else trees[::-1]
         shared = {t.label: {} for t in trees}
+        got = {t.label: {} for t in trees}
         for m in measures:
             for t in order:
                 t0 = time.perf_counter()
                 try:
-                    got = m.fn(t, plan, scratch / f"{t.label}{r}", shared[t.label])
+                    got[t.label].update(m.fn(t, plan, scratch / f"{t.label}{r}", shared[t.label]))
                 except M.BenchError as exc:
-                    errors[t.label].setdefault(m.name, []).append(str(exc))
+                    res.errors[t.label].setdefault(m.name, []).append(str(exc))
                     print(f"  error: {m.name} ({t.label}, repeat {r + 1}): {exc}", file=sys.stderr)
                     continue
-                for k, v in got.items():
-                    values[t.label].setdefault(k, []).append(v)
                 print(f"  repeat {r + 1}/{repeats} {t.label}: {m.name} {time.perf_counter() - t0:.1f} s",
                       file=sys.stderr)
-        notes.append(check_logs(shared, r))
+        res.add_repeat(got)
+        note = check_logs(shared, r)
+        if note is not None:
+            res.notes.append(note)
         shutil.rmtree(scratch, ignore_errors=True)
-    return values, errors, [n for n in notes if n is not None]
+    return res
 
 
 def check_logs(shared: dict, r: int) -> str:
@@ -220,68 +239,88 @@ def ratios(work: dict, base: dict) -> dict[str, float]:
     return {k: work[k] / base[k] for k in work if work.get(k) and base.get(k)}
 
 
-def verdict(key: str, ratio: float | None) -> str:
+def direction(key: str, ratio: float) -> str:
     """'better' / 'worse' beyond 5 %, else 'same', in the key's own direction."""
-    if ratio is None:
-        return ""
     gain = ratio if key_info(key)[1] == "higher" else 1 / ratio
     return "better" if gain > 1.05 else "worse" if gain < 1 / 1.05 else "same"
 
 
-def print_table(values: dict, trees: list[M.Tree], repeats: int) -> None:
-    labels = [t.label for t in trees]
-    medians = {lab: {k: med(v) for k, v in values[lab].items()} for lab in labels}
-    rat = ratios(medians["work"], medians["base"]) if "base" in medians else {}
-    for t in trees:
-        print(f"{t.label} = {t.rev} ({t.path})")
-    if "base" in medians:
-        print(f"{repeats} repeats, the trees interleaved (order alternating), medians; ratio = work / base, "
-              f"'better' in the key's direction (rates and factors: higher; times: lower), 'same' within 5 %")
-    else:
-        print(f"{repeats} repeats, the measurements interleaved, medians")
-    head = f"{'key':<38} {'work':>9}" + (f" {'base':>9} {'ratio':>7} {'':<6}" if rat or "base" in medians else "")
-    print(head + f" {'work min..max':>17}" + (f" {'base min..max':>17}" if "base" in medians else "") + "  unit  better")
-    for k in ordered_keys(values):
+def verdict(key: str, of_medians: float | None, paired: float | None) -> str:
+    """Both estimates' direction when they agree, else 'unclear' (the machine's drift)."""
+    got = {direction(key, r) for r in (of_medians, paired) if r}
+    return "" if not got else got.pop() if len(got) == 1 else "unclear"
+
+
+class Table:
+    """The medians, both ratios and the spreads of a Results, for printing and for JSON."""
+
+    def __init__(self, res: Results):
+        self.res = res
+        self.med = {lab: {k: med(v) for k, v in per.items() if v} for lab, per in res.values.items()}
+        self.has_base = "base" in self.med
+        self.ratio = ratios(self.med["work"], self.med["base"]) if self.has_base else {}
+        self.paired = {k: med(v) for k, v in res.paired.items() if v}
+
+    def row(self, k: str) -> str:
         unit, better, _ = key_info(k)
-        row = f"{k:<38} {fmt(medians['work'].get(k)):>9}"
-        if "base" in medians:
-            r = rat.get(k)
-            row += f" {fmt(medians['base'].get(k)):>9} {('%.3f' % r) if r else '-':>7} {verdict(k, r):<6}"
-        row += f" {span(values['work'].get(k, [])):>17}"
-        if "base" in medians:
-            row += f" {span(values['base'].get(k, [])):>17}"
-        print(row + f"  {unit:<5} {better}")
+        v = self.res.values
+        row = f"{k:<38} {fmt(self.med['work'].get(k)):>9}"
+        if self.has_base:
+            r, p = self.ratio.get(k), self.paired.get(k)
+            row += (f" {fmt(self.med['base'].get(k)):>9} {('%.3f' % r) if r else '-':>7}"
+                    f" {('%.3f' % p) if p else '-':>7} {verdict(k, r, p):<7}")
+        row += f" {span(v['work'].get(k, [])):>17}"
+        if self.has_base:
+            row += f" {span(v['base'].get(k, [])):>17}"
+        return row + f"  {unit:<5} {better}"
 
-
-def gate_lines(values: dict) -> list[str]:
-    """The issue's no-speed-lost check: each GATE key at least 0.95x the baseline."""
-    out = []
-    for k in GATE:
-        w, b = med(values["work"].get(k, [])), med(values["base"].get(k, []))
-        if w is None or b is None:
-            out.append(f"{k}: not measured on both trees")
+    def print(self, trees: list[M.Tree], repeats: int) -> None:
+        for t in trees:
+            print(f"{t.label} = {t.rev} ({t.path})")
+        if self.has_base:
+            print(f"{repeats} repeats, the trees interleaved (order alternating), medians; ratio = median work / "
+                  f"median base; paired = median over repeats of work / base within the repeat (cancels the "
+                  f"machine's drift between repeats); 'better' / 'worse' beyond 5 % in the key's direction "
+                  f"(rates and factors: higher; times: lower) when both ratios agree")
+            head = f"{'key':<38} {'work':>9} {'base':>9} {'ratio':>7} {'paired':>7} {'':<7}"
+            head += f" {'work min..max':>17} {'base min..max':>17}"
         else:
-            out.append(f"{k}: {w / b:.3f}x the baseline ({'ok' if w / b >= GATE_RATIO else 'LOST SPEED'}, "
-                       f"needs >= {GATE_RATIO})")
-    return out
+            print(f"{repeats} repeats, the measurements interleaved, medians")
+            head = f"{'key':<38} {'work':>9} {'work min..max':>17}"
+        print(head + "  unit  better")
+        for k in ordered_keys(self.res.values):
+            print(self.row(k))
 
+    def gate_lines(self) -> list[str]:
+        """The issue's no-speed-lost check: each GATE key at least 0.95x the baseline."""
+        out = []
+        for k in GATE:
+            r, p = self.ratio.get(k), self.paired.get(k)
+            if r is None or p is None:
+                out.append(f"{k}: not measured on both trees")
+                continue
+            ok = [x >= GATE_RATIO for x in (r, p)]
+            word = "ok" if all(ok) else "LOST SPEED" if not any(ok) else "unclear (the two ratios disagree: more --repeats)"
+            out.append(f"{k}: {r:.3f}x the baseline (ratio of medians), {p:.3f}x (paired): {word}, "
+                       f"needs >= {GATE_RATIO}")
+        return out
 
-def summary(values: dict, errors: dict, trees: list[M.Tree], repeats: int, notes: list[str],
-            load: dict) -> dict:
-    medians = {lab: {k: round(med(v), 4) for k, v in per.items() if v} for lab, per in values.items()}
-    res = {"work": medians["work"], "work_rev": trees[0].rev}
-    if "base" in medians:
-        res.update(base=medians["base"], base_rev=trees[1].rev,
-                   ratio={k: round(r, 4) for k, r in ratios(medians["work"], medians["base"]).items()},
-                   sil_logs_identical=(not any(notes)) if notes else None)
-    rt, raw = medians["work"].get("runtime_roundtrip_us"), medians["work"].get("raw_zenoh_roundtrip_us")
-    if rt and raw:
-        res["runtime_over_raw"] = round(rt / raw, 3)
-    res["samples"] = {lab: {k: [round(x, 4) for x in v] for k, v in per.items()} for lab, per in values.items()}
-    res.update(errors={lab: {m: len(e) for m, e in per.items()} for lab, per in errors.items() if per},
-               repeats=repeats, load=load, date=time.strftime("%Y-%m-%d %H:%M"),
-               machine=f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}")
-    return res
+    def summary(self, trees: list[M.Tree], repeats: int, load: dict) -> dict:
+        rnd = lambda d: {k: round(x, 4) for k, x in d.items()}   # noqa: E731
+        res = {"work": rnd(self.med["work"]), "work_rev": trees[0].rev}
+        if self.has_base:
+            notes = self.res.notes
+            res.update(base=rnd(self.med["base"]), base_rev=trees[1].rev, ratio=rnd(self.ratio),
+                       paired_ratio=rnd(self.paired), sil_logs_identical=(not any(notes)) if notes else None)
+        rt, raw = self.med["work"].get("runtime_roundtrip_us"), self.med["work"].get("raw_zenoh_roundtrip_us")
+        if rt and raw:
+            res["runtime_over_raw"] = round(rt / raw, 3)
+        res["samples"] = {lab: {k: [round(x, 4) for x in v] for k, v in per.items()}
+                          for lab, per in self.res.values.items()}
+        res.update(errors={lab: {m: len(e) for m, e in per.items()} for lab, per in self.res.errors.items() if per},
+                   repeats=repeats, load=load, date=time.strftime("%Y-%m-%d %H:%M"),
+                   machine=f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}")
+        return res
 
 
 # ---------------------------------------------------------------- main
@@ -317,20 +356,21 @@ def measure(args, trees: list[M.Tree]) -> int:
         print(f"preparing {t.label} ({t.rev})", file=sys.stderr)
         prepare(t)
     with tempfile.TemporaryDirectory(prefix="dataflow-bench-") as tmp:
-        values, errors, notes = run_interleaved(trees, chosen(args.only), plan, reps, pathlib.Path(tmp))
+        res = run_interleaved(trees, chosen(args.only), plan, reps, pathlib.Path(tmp))
     ip_values, ip_errors = run_inprocess(args.quick, reps, args.only)
-    values["work"].update(ip_values)
-    errors["work"].update(ip_errors)
+    res.values["work"].update(ip_values)
+    res.errors["work"].update(ip_errors)
     load["after"] = [round(x, 2) for x in os.getloadavg()]
-    print_table(values, trees, reps)
-    for line in (gate_lines(values) if args.baseline else []) + [n for n in notes if n]:
+    table = Table(res)
+    table.print(trees, reps)
+    for line in (table.gate_lines() if args.baseline else []) + [n for n in res.notes if n]:
         print(line)
-    if notes:
-        print(f"SIL logs of the two trees compared in {len(notes)} repeat(s): "
-              f"{sum(not n for n in notes)} with the same messages")
+    if res.notes:
+        print(f"SIL logs of the two trees compared in {len(res.notes)} repeat(s): "
+              f"{sum(not n for n in res.notes)} with the same messages")
     print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f} before, {:.2f} {:.2f} {:.2f} after".format(
         *load["before"], *load["after"]))
-    print(json.dumps(summary(values, errors, trees, reps, notes, load)))
+    print(json.dumps(table.summary(trees, reps, load)))
     return 0
 
 
