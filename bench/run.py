@@ -1,6 +1,6 @@
 """Runtime benchmarks: the working tree against a baseline commit, side by side in one run.
 
-    python bench/run.py --baseline REV               # working tree vs REV, 5 repeats (~30 min)
+    python bench/run.py --baseline REV               # working tree vs REV, 5 repeats (~20 min)
     python bench/run.py --baseline HEAD~1 --quick    # shorter runs, 2 repeats
     python bench/run.py --baseline REV --only sil_realtime_factor_single,loop_hz_multi
     python bench/run.py --baseline HEAD --quick      # A/A: how far apart identical code lands here
@@ -120,11 +120,18 @@ def baseline_tree(rev: str):
 def prepare(tree: M.Tree) -> None:
     """Check that the tree's own code is what its subprocesses import; byte-compile it and
     fill numba's cache (a fresh worktree compiles for seconds on its first run)."""
-    where = M.run_py(tree, ["-c", "import dataflow, components; print(dataflow.__file__)"]).stdout.strip()
+    try:
+        where = M.run_py(tree, ["-c", "import dataflow, components; print(dataflow.__file__)"]).stdout.strip()
+    except M.BenchError as exc:
+        raise SystemExit(f"error: {tree.label} tree {tree.path}: {exc}") from None
     if not pathlib.Path(where).resolve().is_relative_to(tree.path.resolve()):
         raise SystemExit(f"error: {tree.label} tree {tree.path} imports dataflow from {where}")
-    M.run_py(tree, ["-m", "compileall", "-q", "dataflow", "components", "bench"])
-    M.run_py(tree, [str(BENCH / "probe_steps.py"), "--duration", "1s", *M.PROBE_GRAPHS])
+    for warm in (["-m", "compileall", "-q", "dataflow", "components", "bench"],
+                 [str(BENCH / "probe_steps.py"), "--duration", "1s", *M.PROBE_GRAPHS]):
+        try:
+            M.run_py(tree, warm)
+        except M.BenchError as exc:   # the measurements will say what fails
+            print(f"  warning: warming up {tree.label}: {exc}", file=sys.stderr)
 
 
 # ---------------------------------------------------------------- choosing and running
