@@ -4,7 +4,7 @@ What it measures: the round trip of one small sample, process A (pinger, listens
 process B (echo, connects) -> A, peer to peer over tcp/127.0.0.1, reliable, congestion
 control BLOCK, multicast scouting off, scouting/delay 0, shared memory off.
 Both sides run in processes started with multiprocessing "spawn"; the parent never opens
-a zenoh session, so it can be imported from bench/run.py safely.
+a zenoh session, so it can be imported from bench/inprocess.py safely.
 
     python bench/zenoh_raw.py              # all variants side by side, 3 interleaved repeats
     python bench/zenoh_raw.py --quick      # baseline only
@@ -14,7 +14,7 @@ a zenoh session, so it can be imported from bench/run.py safely.
 
 Unpinned results are bimodal on a 2-core VM: about 45 us when the scheduler keeps both
 processes on one core, 180-230 us (default config) when they sit on different cores. Read
-bench/_study_notes.md for the measured table and the caveats of the lowlatency transport.
+docs/transport.md for the measured table and the caveats of the lowlatency transport.
 
 Last line of stdout is one JSON object: {"raw_zenoh_roundtrip_us": median, "p90": .., "n": ..}
 (the baseline variant). Library use: ``run_raw_roundtrip(n=2000, warmup=200) -> dict``.
@@ -66,7 +66,7 @@ RT_ONE = ("(app: (worker_threads: 1), rx: (worker_threads: 1), tx: (worker_threa
           "acc: (worker_threads: 1), net: (worker_threads: 1))")
 
 BASE = Variant("base")      # publisher.put, plain-function callbacks, 64 B, default transport
-# Lowest-latency combination found (see bench/_study_notes.md for its caveats).
+# Lowest-latency combination found (see docs/transport.md for its caveats).
 RECOMMENDED = Variant("lowlat+handover", config=LOWLAT, env={"ZENOH_RUNTIME": RT_HANDOVER})
 VARIANTS: list[Variant] = [
     BASE,
