@@ -161,7 +161,7 @@ def run_case(case: Case, logdir: pathlib.Path) -> dict:
 
 # ----------------------------------------------------------------------------- tables
 
-def _f(x, nd=3):
+def fmt(x, nd=3):
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
     return f"{x:.{nd}g}" if abs(x) < 1000 else f"{x:.0f}"
@@ -176,12 +176,12 @@ def tau_table(ms: list[dict], group: str) -> str:
     rows = [m for m in ms if m["group"] == group]
     if group == "tau_lat":
         head = ["observer noise", "tau_lat ms", "e_y m", "yaw deg", "V_x km/h", "steer rate RMS deg/s", "lost"]
-        cell = lambda m: [_f(m["lat_abs_m"]), _f(m["yaw_abs_deg"]), _f(m["vx_abs_kmh"]),  # noqa: E731
-                          _f(m["steer_rate_rms_dps"]), _lost(m)]
+        cell = lambda m: [fmt(m["lat_abs_m"]), fmt(m["yaw_abs_deg"]), fmt(m["vx_abs_kmh"]),  # noqa: E731
+                          fmt(m["steer_rate_rms_dps"]), _lost(m)]
     else:
         head = ["observer noise", "tau_long ms", "V_x km/h", "V_x %", "torque rate RMS kN.m/s", "e_y m", "lost"]
-        cell = lambda m: [_f(m["vx_abs_kmh"]), _f(m["vx_pct"]), _f(m["torque_rate_rms_knms"]),  # noqa: E731
-                          _f(m["lat_abs_m"]), _lost(m)]
+        cell = lambda m: [fmt(m["vx_abs_kmh"]), fmt(m["vx_pct"]), fmt(m["torque_rate_rms_knms"]),  # noqa: E731
+                          fmt(m["lat_abs_m"]), _lost(m)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for n in dict.fromkeys(m["noise"] for m in rows):
         for m in sorted((m for m in rows if m["noise"] == n), key=lambda m: m["tau"]):
@@ -193,9 +193,9 @@ def sens_table(ms: list[dict]) -> str:
     cols = ["case", "mu", "V_x km/h", "yaw deg", "e_y m", "e_y vs drive m", "steer rate RMS deg/s", "lost"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for m in ms:
-        lines.append("| " + " | ".join([m["label"] or m["case"], f"{m['mu']:g}", _f(m["vx_abs_kmh"]),
-                                        _f(m["yaw_abs_deg"]), _f(m["lat_abs_m"]), _f(m["lat_vs_drive_m"]),
-                                        _f(m["steer_rate_rms_dps"]), _lost(m)]) + " |")
+        lines.append("| " + " | ".join([m["label"] or m["case"], f"{m['mu']:g}", fmt(m["vx_abs_kmh"]),
+                                        fmt(m["yaw_abs_deg"]), fmt(m["lat_abs_m"]), fmt(m["lat_vs_drive_m"]),
+                                        fmt(m["steer_rate_rms_dps"]), _lost(m)]) + " |")
     return "\n".join(lines)
 
 
@@ -314,8 +314,8 @@ def run_experiments(argv, *, prog: str, doc: str, default_out: str, groups_all: 
     print(f"{len(todo)} runs on {a.jobs} process(es) into {logdir}", file=sys.stderr)
 
     def done(i, m):
-        print(f"[{i + 1}/{len(todo)}] {m['case']}: {m['status']}, e_y {_f(m['lat_abs_m'])} m, "
-              f"V_x {_f(m['vx_abs_kmh'])} km/h ({m['wall_s']} s)", file=sys.stderr)
+        print(f"[{i + 1}/{len(todo)}] {m['case']}: {m['status']}, e_y {fmt(m['lat_abs_m'])} m, "
+              f"V_x {fmt(m['vx_abs_kmh'])} km/h ({m['wall_s']} s)", file=sys.stderr)
         return m
 
     if a.jobs > 1:

@@ -174,7 +174,7 @@ def run_case(case: Case, logdir: pathlib.Path) -> dict:
 
 # ----------------------------------------------------------------------------- tables
 
-from .experiments import _f  # noqa: E402  (the number format of the level-1 tables)
+from .experiments import fmt  # noqa: E402  (the number format of the level-1 tables)
 
 
 def _lost(m):
@@ -202,9 +202,9 @@ def main_table(ms: list[dict]) -> str:
                 if m is None:
                     continue
                 label = "planner (told mu)" if ref == "planner" else "recorded at mu = 1"
-                lines.append("| " + " | ".join([label, f"{mu:g}", NAMES[k], _f(m["vx_abs_kmh"]),
-                                                _f(m["yaw_abs_deg"]), _f(m["lat_abs_m"]), _f(m["sharp_m"]),
-                                                _f(m["vmean_kmh"]), _lost(m)]) + " |")
+                lines.append("| " + " | ".join([label, f"{mu:g}", NAMES[k], fmt(m["vx_abs_kmh"]),
+                                                fmt(m["yaw_abs_deg"]), fmt(m["lat_abs_m"]), fmt(m["sharp_m"]),
+                                                fmt(m["vmean_kmh"]), _lost(m)]) + " |")
     return "\n".join(lines)
 
 
@@ -218,11 +218,11 @@ def faults_table(ms: list[dict], geometry: str = "time") -> str:
                and m.get("geometry", "time") == geometry}
         for k in FAULT_KINDS:
             m = got.get(k)
-            row.append("-" if m is None else (_f(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
+            row.append("-" if m is None else (fmt(m["lat_abs_m"]) if m["lost_path_at_s"] is None and
                                               m["status"] == "completed" else _lost(m)))
         for k in FAULT_KINDS:
             m = got.get(k)
-            row.append("-" if m is None else _f(m["vx_abs_kmh"]))
+            row.append("-" if m is None else fmt(m["vx_abs_kmh"]))
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -232,7 +232,7 @@ def events_table(ms: list[dict]) -> str:
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for m in ms:
         if m["group"] == "events":
-            lines.append("| " + " | ".join([NAMES[m["kind"]], _f(m["vx_abs_kmh"]), _f(m["lat_abs_m"]),
+            lines.append("| " + " | ".join([NAMES[m["kind"]], fmt(m["vx_abs_kmh"]), fmt(m["lat_abs_m"]),
                                             _lost(m)]) + " |")
     return "\n".join(lines)
 

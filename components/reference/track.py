@@ -86,7 +86,7 @@ class Track:
 
     Attributes (arrays on the grid): s, x, y, psi (heading), kappa; plus v (speed profile) when a
     profile was computed.  Functions of arc length: :meth:`X`, :meth:`Y`, :meth:`psi_at`,
-    :meth:`kappa_at`, :meth:`v_at`.
+    :meth:`v_at`.
     """
 
     segments: list[Segment]
@@ -157,9 +157,6 @@ class Track:
         laps = np.floor(s / self.length) if self.closed else 0.0
         total = self.psi[-1] - self.psi[0]
         return self._psi_exact(self._wrap(s)) + laps * total
-
-    def kappa_at(self, s):
-        return self._kappa_exact(self._wrap(s))
 
     def v_at(self, s):
         if self.v is None:
