@@ -93,7 +93,16 @@ def same_schema(a: type, b: type) -> bool:
            (getattr(b, "schema_name", None), getattr(b, "schema_fields", None))
 
 
-class Message:
+class _MessageType(type):
+    """Gives every message type ``__slots__ = ()``: an instance is its bytes and their decoded
+    tuple, with no per-instance dict (smaller, and faster to build)."""
+
+    def __new__(mcls, name, bases, ns, **kw):
+        ns.setdefault("__slots__", ())
+        return super().__new__(mcls, name, bases, ns, **kw)
+
+
+class Message(metaclass=_MessageType):
     """Base class of fixed-layout messages (see the module docstring)."""
 
     __slots__ = ("_raw", "_vals")
@@ -319,11 +328,13 @@ def _make_init(cls: type[Message]):
     args = ", ".join(f"{n}=_d[{n!r}]" if n in cls.defaults else n for n in names)
     src = (f"def __init__(self{', *, ' + args if names else ''}):\n"
            f"    try:\n"
-           f"        self._raw = _h + _pack({', '.join(names)})\n"
+           f"        self._raw = _pack(_h{''.join(', ' + n for n in names)})\n"
            f"    except _error as exc:\n"
            f"        raise TypeError(f'{{_cls.__name__}}.{{_bad(_cls, [{', '.join(names)}])}}: {{exc}}') from None\n"
            f"    self._vals = None\n")
-    env = {"_d": dict(cls.defaults), "_h": _CDR_HEADER, "_pack": cls._struct.pack, "_error": struct.error,
+    # the header and the fields in one pack: no concatenation
+    env = {"_d": dict(cls.defaults), "_h": _CDR_HEADER, "_pack": struct.Struct("<4s" + cls._struct.format[1:]).pack,
+           "_error": struct.error,
            "_cls": cls, "_bad": _first_bad_field}
     exec(compile(src, f"<{cls.__name__}.__init__>", "exec"), env)
     init = env["__init__"]

@@ -34,6 +34,7 @@ from .controllers_math import (
     flatness_position_loop,
     ip_control,
     ipd_control,
+    solve2,
 )
 from .tuning import PID_RETUNED_LATERAL, PID_RETUNED_LONGITUDINAL
 from ..msgs import Command, FEstimate, Reference, Tracking, VehicleState
@@ -331,6 +332,7 @@ class FlatnessController(_Tracker):
         self.gains = FlatnessGains.from_poles(p.poles.longitudinal, p.poles.lateral)
         self.ts = self.period_ns * 1e-9
         self._k = flatness_constants(self.gains, self.bp)
+        solve2(1.0, 0.0, 0.0, 1.0, 0.0, 0.0)   # its compiled kernel loads now, not at tick 0
 
     def reset(self) -> None:
         super().reset()

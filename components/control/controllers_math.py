@@ -165,7 +165,12 @@ _new_errors = tuple.__new__
 def lateral_error(x: float, y: float, x_d: float, y_d: float, psi_d: float) -> float:
     """e_y = -sin(psi_d) (X - X_d) + cos(psi_d) (Y - Y_d) [m] (control-notes, "Reference
     trajectory"): the estimator's z2 and the controllers' e_y are this one number."""
-    return -sin(psi_d) * (x - x_d) + cos(psi_d) * (y - y_d)
+    return _lateral(sin(psi_d), cos(psi_d), x - x_d, y - y_d)
+
+
+def _lateral(s: float, c: float, dx: float, dy: float) -> float:
+    """e_y from sin(psi_d), cos(psi_d) and the offsets X - X_d, Y - Y_d (:func:`lateral_error`)."""
+    return -s * dx + c * dy
 
 
 def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
@@ -182,7 +187,7 @@ def path_errors(x: float, y: float, yaw: float, vx: float, vy: float,
     cy, sy = cos(yaw), sin(yaw)
     course = yaw + atan2(vy, vx) if (vx != 0.0 or vy != 0.0) else yaw   # yaw + beta
     return _new_errors(PathErrors, (
-        lateral_error(x, y, x_d, y_d, psi_d),
+        _lateral(s, c, dx, dy),
         -s * (vx * cy - vy * sy) + c * (vx * sy + vy * cy) - dpsi_d * e_long,
         e_long,
         (yaw - psi_d + _PI) % _TWO_PI - _PI,

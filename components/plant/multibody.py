@@ -139,6 +139,10 @@ class VehicleMB(Component):
         check_substeps(self.name, self.period_ns, pr.substeps, _MAX_SUBSTEP_NS)
         self._dt = self.period_ns * 1e-9
         self._derive()
+        # the compiled kernels load now rather than at tick 0 (numba reads its cache at a first call)
+        x0 = mm.initial_state(self._p, vx0=pr.vx0)
+        n = mm.substeps_for(x0, self._p, self._dt, pr.substeps, pr.max_substeps, LAMBDA_H)
+        mm.vehicle_outputs(mm.mb_step(x0, 0.0, 0.0, self._p, self._dt, n), self._p)
 
     def _derive(self) -> None:
         """The model constants from ``self.params`` (setup, and after an event)."""

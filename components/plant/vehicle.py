@@ -78,6 +78,9 @@ class Vehicle10DoF(Component):
         self._p = vm.params_array(self.vehicle_params)
         self._dt = self.period_ns * 1e-9
         self._n = int(pr.substeps)
+        # the compiled kernels load now rather than at tick 0 (numba reads its cache at a first call)
+        x0 = vm.initial_state(self._p, vx0=pr.vx0)
+        vm.outputs_of(vm.vehicle_step(x0, np.zeros(vm.NU), self._p, self._dt, self._n), self._p)
 
     def reset(self) -> None:
         pr = self.params
