@@ -534,12 +534,64 @@ def _other_parsers(sub) -> None:
     _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_ctl)
 
+    p = sub.add_parser("campaign", help="run a graph over many scenarios (factors, random draws), scored by "
+                                        "its report's metrics, on a local pool or a Dask cluster")
+    _add(p, "file", metavar="FILE", completer=_files(".yaml", ".yml"), help="the campaign file (YAML)")
+    _add(p, "--out", metavar="DIR", help="where the results go (default logs/campaigns/<name>)")
+    _add(p, "--workers", type=int, metavar="N", help="local worker processes (default: the number of cores)")
+    _add(p, "--cluster", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    _add(p, "--shared-out", action="store_true",
+         help="with --cluster: the workers see --out too (a shared folder): they write the kept logs there")
+    _add(p, "--resume", action="store_true", help="run only the cases OUT's results lack")
+    _add(p, "--dry-run", action="store_true", help="list the cases and estimate the time; run nothing else")
+    _add(p, "--no-figures", action="store_true", help="no figures in OUT/figures")
+    _debug(p, argparse.SUPPRESS)
+    p.set_defaults(func=cmd_campaign)
+
     p = sub.add_parser("types", help="the message types of modules or graphs: fields, units, schema names")
     _add(p, "targets", nargs="*", metavar="MODULE|GRAPH", completer=_files(".yaml", ".yml"),
          help="a module (e.g. components.msgs: the types it defines) or a graph file (the types of its ports)")
     _add(p, "--markdown", action="store_true", help="a Markdown page (docs/messages.md is this for components.msgs)")
     _debug(p, argparse.SUPPRESS)
     p.set_defaults(func=cmd_types)
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    import os
+    from .campaign import default_out, dry_run, load_campaign, run_campaign
+    camp = load_campaign(args.file)
+    workers = args.workers or os.cpu_count() or 1
+    if args.workers is not None and args.workers < 1:
+        return _fail(f"--workers {args.workers}: expected a number of processes >= 1")
+    if args.dry_run:
+        cases, estimate = dry_run(camp, workers)
+        for c in cases:
+            print(f"{c.id}  {pathlib.Path(c.graph).name}  seed={c.seed}  " + " ".join(c.sets))
+        print(f"{len(cases)} cases; {estimate}")
+        return EXIT_OK
+    out = pathlib.Path(args.out) if args.out else default_out(camp)
+    if args.cluster:
+        from .campaign.pools import DaskPool
+        try:
+            pool = DaskPool(args.cluster, shared_out=args.shared_out)
+        except ValueError as exc:
+            return _fail(str(exc))
+    else:
+        from .campaign.pools import LocalPool
+        pool = LocalPool(workers)
+    res = run_campaign(camp, out=out, pool=pool, resume=args.resume, figures=not args.no_figures)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    o = res.to_json()
+    line = (f"campaign {camp.name}: {o['cases']} cases, {o['passed']} passed, {o['failed']} failed, "
+            f"{o['errors']} error(s), {o['km']:.1f} km in {o['wall_s']:.0f} s; {out}/summary.md")
+    if res.interrupted:
+        print(f"error: {line}; interrupted: --resume runs the rest", file=sys.stderr)
+        print(json.dumps(o))
+        return 130
+    print(line)
+    print(json.dumps(o))
+    return EXIT_OK
 
 
 def cmd_types(args: argparse.Namespace) -> int:

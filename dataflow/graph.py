@@ -340,8 +340,8 @@ def parse_set(items: list[str] | None) -> list[tuple[list[str], Any, str]]:
             raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE")
         key, _, raw = item.partition("=")
         parts = key.strip().split(".")
-        if len(parts) < 2 or not all(parts):
-            raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE")
+        if (len(parts) < 2 and parts != ["seed"]) or not all(parts):
+            raise GraphError("--set", None, item, "expected COMPONENT.PARAM=VALUE (or seed=N)")
         try:
             value = parse_yaml(raw, "--set")[0] if raw.strip() else ""
         except GraphError as exc:
@@ -360,6 +360,10 @@ def _apply_sets(data: dict, sets: list[tuple[list[str], Any, str]], ctx: "_Ctx")
     comps = data.get("components")
     for parts, value, item in sets:
         name = parts[0]
+        if parts == ["seed"]:          # the run's seed (the components' seeds derive from it)
+            data["seed"] = value
+            ctx.set_keys[("seed",)] = item
+            continue
         if name == "clock":
             clock = data.setdefault("clock", {})
             if not isinstance(clock, dict) or len(parts) != 2:

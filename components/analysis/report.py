@@ -237,6 +237,20 @@ def metrics(run: RunData) -> dict:
     return out
 
 
+def log_metrics(log: str | pathlib.Path) -> dict:
+    """One log's numbers for a campaign (``dataflow campaign`` scores each case with this): the
+    report's :func:`metrics`, plus ``lost`` (the path was lost: e_y beyond 2 m or a spin) and
+    ``km`` (the distance the car drove, the integral of its speed)."""
+    run = load_run(log)
+    m = metrics(run)
+    m["lost"] = m["lost_path_at_s"] is not None
+    vx = np.asarray(run.veh["vx"], dtype=float)
+    m["km"] = float(np.sum(0.5 * (vx[1:] + vx[:-1]) * np.diff(run.t)) / 1000.0) if len(vx) > 1 else 0.0
+    m.pop("replayed", None)
+    m.pop("log", None)
+    return m
+
+
 # ----------------------------------------------------------------------------- tables
 
 def _g(x: float | None, nd: int = 3) -> str:

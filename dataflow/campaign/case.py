@@ -1,0 +1,114 @@
+"""One case of a campaign, as a worker process runs it: the graph with the case's overrides and
+seed, recorded to a log, scored by the metrics function, kept or dropped.
+
+This is the function a local pool or a Dask cluster calls (:func:`run_case`); it is a plain,
+picklable function of picklable arguments, and it never raises: a case that fails (a bad value,
+a component that raises, a car that rolls over) is a row with its error.  The metrics function
+is ``campaign.metrics`` if the campaign names one, else ``log_metrics`` in the module of the
+graph's ``report:`` function (``report: components.analysis.report:report`` ->
+``components.analysis.report:log_metrics``): ``log_metrics(path) -> {name: value}``, one row of
+numbers, strings and booleans per log.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import shutil
+import tempfile
+import time
+import traceback
+from typing import Any, Callable
+
+from .plan import Campaign, Case
+
+__all__ = ["run_case", "metrics_function"]
+
+_FUNCTIONS: dict[tuple, Callable] = {}
+_SCRATCH: list[pathlib.Path] = []
+
+
+def metrics_function(campaign: Campaign, graph: Any) -> Callable[[pathlib.Path], dict]:
+    """The function that scores a case's log (cached per worker process)."""
+    from ..resolve import resolve_name
+    target = campaign.metrics
+    base = campaign.base_dir
+    if target is None:
+        if not graph.report:
+            raise ValueError(f"{graph.file}: the graph names no report: function, and the campaign no "
+                             "metrics: function to score its runs")
+        target = graph.report.partition(":")[0] + ":log_metrics"
+        base = graph.base_dir
+    key = (target, str(base))
+    fn = _FUNCTIONS.get(key)
+    if fn is None:
+        fn = _FUNCTIONS[key] = resolve_name(target, base)
+        if not callable(fn):
+            raise ValueError(f"{target} is not a function")
+    return fn
+
+
+def _scratch() -> pathlib.Path:
+    """This process's folder for the logs of its cases (removed when the process ends)."""
+    if not _SCRATCH:
+        import atexit
+        d = pathlib.Path(tempfile.mkdtemp(prefix="dataflow-campaign-"))
+        atexit.register(shutil.rmtree, d, True)
+        _SCRATCH.append(d)
+    return _SCRATCH[0]
+
+
+def run_case(campaign: Campaign, case: Case, out_dir: str, ship_logs: bool = False) -> dict:
+    """Run, score and file one case; the row of the results table.  ``ship_logs``: a kept log's
+    bytes ride back with the row (a cluster whose workers do not share ``out_dir``), instead of
+    being written to ``out_dir/logs`` from here."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"case": case.id, "index": case.index, "graph": pathlib.Path(case.graph).name,
+                           "seed": case.seed, **{f"tag.{k}": v for k, v in case.tags.items()},
+                           **case.factors, "error": "", "log": ""}
+    log = _scratch() / f"{case.id}.mcap"
+    try:
+        metrics, result = _run(campaign, case, log)
+        row.update(metrics)
+        row.update(status=result.status, ticks=result.ticks, sim_s=result.sim_time_s)
+        if result.status != "completed":
+            row["error"] = result.error or result.status
+    except Exception as exc:   # a row, never a crash of the campaign
+        row.update(status="error", error=" ".join(f"{type(exc).__name__}: {exc}".split())[:500])
+        row["traceback"] = traceback.format_exc(limit=4)[-2000:]
+    row["passed"] = not row["error"] and campaign.passes(row)
+    row["wall_s"] = round(time.perf_counter() - t0, 3)
+    _file_log(campaign, row, log, out_dir, ship_logs)
+    return row
+
+
+def _run(campaign: Campaign, case: Case, log: pathlib.Path):
+    from ..graph import load_graph
+    from ..single import run_single
+    from ..supervisor import run_multi
+    sets = [f"seed={case.seed}"] + list(case.sets)
+    if case.duration:
+        sets.append(f"clock.duration={case.duration}")
+    g = load_graph(case.graph, sets)
+    fn = metrics_function(campaign, g)
+    run = run_multi if campaign.processes == "multi" else run_single
+    result = run(g, record_path=log, progress=False)
+    if result.log is None:
+        raise RuntimeError(result.error or "the run wrote no log")
+    return dict(fn(result.log)), result
+
+
+def _file_log(campaign: Campaign, row: dict, log: pathlib.Path, out_dir: str, ship: bool) -> None:
+    """Keep the log as ``keep_logs`` says: in ``OUT/logs``, or its bytes with the row (``ship``)."""
+    keep = campaign.keep_logs == "all" or (campaign.keep_logs == "failures" and not row["passed"])
+    if not log.exists():
+        return
+    if keep:
+        row["log"] = f"logs/{log.name}"
+        if ship:
+            row["_log_bytes"] = log.read_bytes()
+        else:
+            dest = pathlib.Path(out_dir) / "logs"
+            dest.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(log), dest / log.name)
+            return
+    log.unlink(missing_ok=True)

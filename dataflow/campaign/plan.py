@@ -1,0 +1,368 @@
+"""Campaign files: YAML -> a validated plan -> the list of cases it asks for.
+
+A campaign runs graphs many times with overrides (anything ``--set`` takes), each case with its
+own seed, and scores every run with the metrics of the graph's report::
+
+    name: wet-roads
+    graphs: [graphs/sil.yaml, graphs/sil_pid.yaml]   # or graph: one; paths relative to this file
+    duration: 30s                          # optional, as --duration
+    factors:                               # any key --set takes
+      vehicle.mu: [1.0, 0.85, 0.7]                    # a list: a grid axis
+      vehicle.vehicle.mass: {uniform: [1360, 1840]}   # drawn per case
+      observer.noise.position: {choice: [0.0, 0.002]}
+    samples: 10                            # random draws per grid point (default 1)
+    seed: 7                                # every case's seed derives from it and the case index
+    criteria:                              # a case passes when every one holds (report metrics)
+      lat_abs_m: {below: 0.2}
+      lost: {equals: false}
+    keep_logs: failures                    # all | failures | none
+    cases:                                 # optional explicit cases (each crossed with the factors)
+      - {name: hard, graph: graphs/sil.yaml, set: {reference.source: ../data/hard.mcap}, tags: {drive: hard}}
+
+Cases are numbered in a fixed order (explicit cases, then graphs, then the grid in the file's
+order of factors, then samples), so a case's id, overrides and seed never depend on how many
+workers run them or where.  Random factors are drawn from a generator seeded by the campaign
+seed and the case index alone.  Every error is a one-line :class:`~dataflow.graph.GraphError`
+(``file:line: key: message``), raised before anything runs or is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import math
+import pathlib
+from typing import Any
+
+import numpy as np
+
+from ..graph import GraphError, parse_yaml, read_text
+from ..units import parse_duration
+
+__all__ = ["Campaign", "Case", "Criterion", "load_campaign", "parse_campaign", "case_seed"]
+
+_KEYS = {"name", "description", "graph", "graphs", "duration", "factors", "samples", "seed", "criteria",
+         "keep_logs", "cases", "metrics", "summary", "processes"}
+_CASE_KEYS = {"name", "graph", "set", "tags"}
+_TESTS = ("below", "above", "at_most", "at_least", "equals")
+_DISTS = ("uniform", "choice", "normal", "loguniform")
+
+
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+    metric: str
+    test: str          # below | above | at_most | at_least | equals
+    value: Any
+
+    def holds(self, row: dict) -> bool:
+        v = row.get(self.metric)
+        if self.test == "equals":
+            return v == self.value
+        if v is None or (isinstance(v, float) and not math.isfinite(v)) or isinstance(v, (str, bool)):
+            return False
+        return {"below": v < self.value, "above": v > self.value, "at_most": v <= self.value,
+                "at_least": v >= self.value}[self.test]
+
+    def describe(self) -> str:
+        word = {"below": "<", "above": ">", "at_most": "<=", "at_least": ">=", "equals": "=="}[self.test]
+        return f"{self.metric} {word} {self.value}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One run: a graph with overrides and a seed."""
+
+    index: int
+    id: str                         # stable, file-name safe: "00017" or "00017-hard"
+    graph: str                      # path of the graph file
+    sets: tuple[str, ...]           # --set items, factors included, in order
+    seed: int
+    factors: dict                   # factor -> value (grid and drawn), for the results table
+    tags: dict                      # the explicit case's tags
+    duration: str | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Campaign:
+    name: str
+    file: str
+    base_dir: pathlib.Path
+    graphs: tuple[str, ...]
+    duration: str | None
+    grid: dict                      # factor -> list of values
+    draws: dict                     # factor -> (distribution, args)
+    samples: int
+    seed: int
+    criteria: tuple[Criterion, ...]
+    keep_logs: str
+    explicit: tuple[dict, ...]      # explicit cases: {name, graph, sets, tags}
+    metrics: str | None             # module:function (log path -> dict); default: the report's
+    summary: str | None             # module:function (rows -> markdown) for extra tables
+    processes: str                  # single | multi
+
+    @property
+    def factor_names(self) -> list[str]:
+        return list(self.grid) + list(self.draws)
+
+    def cases(self) -> list[Case]:
+        """Every case, numbered in a fixed order (see the module docstring)."""
+        bases = ([(c["name"], c["graph"], c["sets"], c["tags"]) for c in self.explicit]
+                 or [("", g, (), {}) for g in self.graphs])
+        points = list(itertools.product(*self.grid.values())) if self.grid else [()]
+        out = []
+        for name, graph, sets, tags in bases:
+            for point in points:
+                for _ in range(self.samples):
+                    i = len(out)
+                    factors = dict(zip(self.grid, point))
+                    factors.update(self._draw(i))
+                    items = tuple(sets) + tuple(f"{k}={_yaml_value(v)}" for k, v in factors.items())
+                    cid = f"{i:05d}" + (f"-{name}" if name else "")
+                    out.append(Case(i, cid, graph, items, case_seed(self.seed, i), factors, dict(tags),
+                                    self.duration))
+        return out
+
+    def _draw(self, index: int) -> dict:
+        if not self.draws:
+            return {}
+        rng = np.random.default_rng([self.seed, index])
+        out = {}
+        for k, (dist, args) in self.draws.items():   # in the file's order: the same draws every time
+            if dist == "uniform":
+                out[k] = float(rng.uniform(args[0], args[1]))
+            elif dist == "loguniform":
+                out[k] = float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
+            elif dist == "normal":
+                out[k] = float(rng.normal(args[0], args[1]))
+            else:
+                out[k] = args[int(rng.integers(len(args)))]
+        return out
+
+    def passes(self, row: dict) -> bool:
+        return all(c.holds(row) for c in self.criteria)
+
+
+def case_seed(campaign_seed: int, index: int) -> int:
+    """A case's graph seed: from the campaign's seed and the case's index only."""
+    h = hashlib.sha256(f"campaign:{campaign_seed}:{index}".encode()).digest()
+    return int.from_bytes(h[:8], "little") >> 1
+
+
+def _yaml_value(v: Any) -> str:
+    """A value as ``--set`` parses it back (floats keep every bit: repr)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else (".nan" if v != v else (".inf" if v > 0 else "-.inf"))
+    if v is None:
+        return "null"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    import json
+    return json.dumps(v)
+
+
+def load_campaign(path: str | pathlib.Path) -> Campaign:
+    p = pathlib.Path(path)
+    text = read_text(p, "campaign")
+    return parse_campaign(text, file=str(path), base_dir=p.resolve().parent)
+
+
+class _Err:
+    def __init__(self, file: str, lines: dict):
+        self.file, self.lines = file, lines
+
+    def __call__(self, path: tuple, message: str) -> GraphError:
+        line = next((self.lines[path[:n]] for n in range(len(path), -1, -1) if path[:n] in self.lines), None)
+        key = ".".join(str(x) if not isinstance(x, int) else f"[{x}]" for x in path).replace(".[", "[")
+        return GraphError(self.file, line, key, message)
+
+
+def parse_campaign(text: str, *, file: str = "<campaign>", base_dir: pathlib.Path | str | None = None) -> Campaign:
+    data, lines = parse_yaml(text, file)
+    err = _Err(file, lines)
+    base = pathlib.Path(base_dir) if base_dir is not None else pathlib.Path.cwd()
+    if not isinstance(data, dict):
+        raise err((), "a campaign file is a mapping with name, graph(s), factors and criteria")
+    for k in data:
+        if k not in _KEYS:
+            raise err((k,), f"unknown key (known: {', '.join(sorted(_KEYS))})")
+    name = data.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise err(("name",), f"expected a name, got {name!r}")
+    graphs = _graphs(data, base, err)
+    explicit = tuple(_case(i, c, base, err) for i, c in enumerate(_list(data.get("cases", []), ("cases",), err)))
+    if not graphs and not explicit:
+        raise err((), "name the graph(s) to run: graph: FILE, graphs: [FILE, ...] or cases:")
+    if graphs and explicit:
+        raise err(("cases",), "explicit cases name their own graph: drop graph(s): or cases:")
+    duration = data.get("duration")
+    if duration is not None:
+        try:
+            parse_duration(duration)
+        except ValueError as exc:
+            raise err(("duration",), str(exc)) from None
+        duration = str(duration)
+    grid, draws = _factors(data.get("factors") or {}, err)
+    samples = _int(data.get("samples", 1), ("samples",), err, low=1)
+    seed = _int(data.get("seed", 0), ("seed",), err, low=0)
+    criteria = _criteria(data.get("criteria") or {}, err)
+    keep = data.get("keep_logs", "failures")
+    if keep not in ("all", "failures", "none"):
+        raise err(("keep_logs",), f"expected all, failures or none, got {keep!r}")
+    procs = data.get("processes", "single")
+    if procs not in ("single", "multi"):
+        raise err(("processes",), f"expected single or multi, got {procs!r}")
+    hooks = {}
+    for k in ("metrics", "summary"):
+        v = data.get(k)
+        if v is not None and (not isinstance(v, str) or ":" not in v):
+            raise err((k,), f"expected module:function, got {v!r}")
+        hooks[k] = v
+    camp = Campaign(name.strip(), file, base, graphs, duration, grid, draws, samples, seed, criteria, keep,
+                    explicit, hooks["metrics"], hooks["summary"], procs)
+    _check_sets(camp, err)
+    return camp
+
+
+def _list(v: Any, path: tuple, err: _Err) -> list:
+    if not isinstance(v, list):
+        raise err(path, f"expected a list, got {type(v).__name__}")
+    return v
+
+
+def _graph_path(v: Any, path: tuple, base: pathlib.Path, err: _Err) -> str:
+    if not isinstance(v, str):
+        raise err(path, f"expected a graph file, got {v!r}")
+    p = (base / v).resolve()
+    if not p.is_file():
+        raise err(path, f"no such graph file: {p}")
+    return str(p)
+
+
+def _graphs(data: dict, base: pathlib.Path, err: _Err) -> tuple[str, ...]:
+    if "graph" in data and "graphs" in data:
+        raise err(("graphs",), "give graph: or graphs:, not both")
+    if "graph" in data:
+        return (_graph_path(data["graph"], ("graph",), base, err),)
+    gs = _list(data.get("graphs", []), ("graphs",), err)
+    return tuple(_graph_path(g, ("graphs", i), base, err) for i, g in enumerate(gs))
+
+
+def _case(i: int, c: Any, base: pathlib.Path, err: _Err) -> dict:
+    path = ("cases", i)
+    if not isinstance(c, dict):
+        raise err(path, "expected a mapping with name, graph, set, tags")
+    for k in c:
+        if k not in _CASE_KEYS:
+            raise err(path + (k,), f"unknown key (known: {', '.join(sorted(_CASE_KEYS))})")
+    name = c.get("name", "")
+    if not isinstance(name, str) or not all(ch.isalnum() or ch in "_-." for ch in name):
+        raise err(path + ("name",), f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
+    sets = c.get("set") or {}
+    if not isinstance(sets, dict):
+        raise err(path + ("set",), "expected a mapping KEY: VALUE (any key --set takes)")
+    tags = c.get("tags") or {}
+    if not isinstance(tags, dict) or not all(isinstance(v, (str, int, float, bool)) for v in tags.values()):
+        raise err(path + ("tags",), "expected a mapping of plain values")
+    return {"name": name, "graph": _graph_path(c.get("graph"), path + ("graph",), base, err),
+            "sets": tuple(f"{k}={_yaml_value(v)}" for k, v in sets.items()), "tags": tags}
+
+
+def _factors(raw: Any, err: _Err) -> tuple[dict, dict]:
+    if not isinstance(raw, dict):
+        raise err(("factors",), "expected a mapping KEY: [values] or KEY: {uniform: [lo, hi]}")
+    grid, draws = {}, {}
+    for k, v in raw.items():
+        path = ("factors", k)
+        if not isinstance(k, str) or ("." not in k and k != "seed"):
+            raise err(path, "a factor is a key --set takes: COMPONENT.PARAM (or clock.KEY)")
+        if isinstance(v, list):
+            if not v:
+                raise err(path, "a grid axis needs at least one value")
+            grid[k] = v
+        elif isinstance(v, dict) and len(v) == 1 and next(iter(v)) in _DISTS:
+            dist, args = next(iter(v.items()))
+            draws[k] = (dist, _dist_args(dist, args, path + (dist,), err))
+        else:
+            raise err(path, f"expected a list of values or one of {{{', '.join(_DISTS)}: ...}}")
+    return grid, draws
+
+
+def _dist_args(dist: str, args: Any, path: tuple, err: _Err) -> list:
+    if dist == "choice":
+        if not isinstance(args, list) or not args:
+            raise err(path, "expected a list of values to choose from")
+        return args
+    ok = (isinstance(args, list) and len(args) == 2
+          and all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) for a in args))
+    if not ok:
+        raise err(path, f"expected [{'mean, std' if dist == 'normal' else 'low, high'}] (two finite numbers)")
+    lo, hi = float(args[0]), float(args[1])
+    if dist in ("uniform", "loguniform") and not lo < hi:
+        raise err(path, f"expected low < high, got {args}")
+    if dist == "loguniform" and lo <= 0:
+        raise err(path, "loguniform needs low > 0")
+    if dist == "normal" and hi < 0:
+        raise err(path, "the standard deviation must be >= 0")
+    return [lo, hi]
+
+
+def _int(v: Any, path: tuple, err: _Err, low: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < low:
+        raise err(path, f"expected an integer >= {low}, got {v!r}")
+    return v
+
+
+def _criteria(raw: Any, err: _Err) -> tuple[Criterion, ...]:
+    if not isinstance(raw, dict):
+        raise err(("criteria",), "expected a mapping METRIC: {below: X} (or above, at_most, at_least, equals)")
+    out = []
+    for metric, test in raw.items():
+        path = ("criteria", metric)
+        if not isinstance(test, dict) or len(test) != 1 or next(iter(test)) not in _TESTS:
+            raise err(path, f"expected one of {{{', '.join(_TESTS)}: VALUE}}")
+        kind, value = next(iter(test.items()))
+        if kind != "equals" and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise err(path + (kind,), f"expected a number, got {value!r}")
+        out.append(Criterion(str(metric), kind, value))
+    return tuple(out)
+
+
+def _check_sets(camp: Campaign, err: _Err) -> None:
+    """Every graph with the first case's overrides (every factor's first value): a bad key or
+    value is caught now, named by the campaign's line, not at case 517."""
+    from ..graph import load_graph
+    seen = set()
+    for case in _firsts(camp):
+        if case.graph in seen and not camp.explicit:
+            continue
+        seen.add(case.graph)
+        sets = list(case.sets) + ([f"clock.duration={case.duration}"] if case.duration else [])
+        try:
+            load_graph(case.graph, sets)
+        except GraphError as exc:
+            where = _where(exc, camp)
+            raise err(where, f"{pathlib.Path(case.graph).name}: {exc.message if exc.file == '--set' else exc}") from None
+
+
+def _firsts(camp: Campaign) -> list[Case]:
+    """One case a base (explicit case or graph), with each factor at its first value (draws:
+    their first draw)."""
+    one = dataclasses.replace(camp, samples=1, grid={k: v[:1] for k, v in camp.grid.items()})
+    return one.cases()
+
+
+def _where(exc: GraphError, camp: Campaign) -> tuple:
+    """The campaign key a graph error comes from: the factor or case override it names."""
+    item = exc.key if exc.file == "--set" else ""
+    key = item.partition("=")[0]
+    if key in camp.grid or key in camp.draws:
+        return ("factors", key)
+    if key == "clock.duration":
+        return ("duration",)
+    for i, c in enumerate(camp.explicit):
+        if any(s.partition("=")[0] == key for s in c["sets"]):
+            return ("cases", i, "set", key)
+    return ("graphs",) if camp.graphs else ("cases",)

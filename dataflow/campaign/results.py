@@ -1,0 +1,132 @@
+"""A campaign's results on disk, consistent after any way out.
+
+Every finished case appends one JSON line to ``OUT/results.jsonl`` (flushed and fsynced: the
+record a killed campaign resumes from), and ``OUT/results.csv`` is rewritten from them (written to
+a temporary file, then renamed: never half a table) at most every couple of seconds and at the
+end; ``OUT/results.parquet`` is written at the end when pyarrow is installed.  Rows are in case
+order whatever order the cases finished in, so two runs of one campaign give the same files
+whatever ``--workers`` or the cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import pathlib
+import time
+from typing import Any
+
+__all__ = ["Results", "FIRST_COLUMNS"]
+
+#: the columns that lead every table; factors and metrics follow
+FIRST_COLUMNS = ("case", "index", "graph", "seed", "passed", "status", "error", "wall_s", "sim_s", "log")
+_HIDDEN = ("_log_bytes", "traceback")
+
+
+class Results:
+    def __init__(self, out: pathlib.Path, factor_names: list[str]):
+        self.out = out
+        self.factor_names = factor_names
+        self.rows: dict[int, dict] = {}
+        self._csv_at = 0.0
+        self._jsonl = None
+
+    # ----- reading back (--resume) ---------------------------------------------------------
+    def load(self) -> int:
+        """The rows a previous run of this campaign finished (a torn last line is dropped)."""
+        path = self.out / "results.jsonl"
+        if not path.exists():
+            return 0
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                try:
+                    row = json.loads(line)
+                except ValueError:
+                    continue
+                self.rows[int(row["index"])] = row
+        return len(self.rows)
+
+    # ----- writing -------------------------------------------------------------------------
+    def add(self, row: dict) -> None:
+        data = row.pop("_log_bytes", None)
+        if data is not None:       # a kept log from a worker that does not share OUT
+            dest = self.out / row["log"]
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dest.with_suffix(".part")
+            tmp.write_bytes(data)
+            tmp.replace(dest)
+        if self._jsonl is None:
+            self._jsonl = open(self.out / "results.jsonl", "a", encoding="utf-8")
+        self._jsonl.write(json.dumps(_plain(row), sort_keys=True) + "\n")
+        self._jsonl.flush()
+        os.fsync(self._jsonl.fileno())
+        self.rows[int(row["index"])] = row
+        if time.monotonic() - self._csv_at > 2.0:
+            self.write_csv()
+
+    def ordered(self) -> list[dict]:
+        return [self.rows[k] for k in sorted(self.rows)]
+
+    def columns(self) -> list[str]:
+        seen = list(FIRST_COLUMNS) + [f for f in self.factor_names if f not in FIRST_COLUMNS]
+        for row in self.ordered():
+            for k in row:
+                if k not in seen and k not in _HIDDEN:
+                    seen.append(k)
+        return seen
+
+    def write_csv(self) -> None:
+        cols = self.columns()
+        tmp = self.out / "results.csv.part"
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for row in self.ordered():
+                w.writerow([_cell(row.get(c)) for c in cols])
+        tmp.replace(self.out / "results.csv")
+        self._csv_at = time.monotonic()
+
+    def write_parquet(self) -> str:
+        """results.parquet, or why not ("" when written)."""
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            return "results.parquet not written: pyarrow is not installed (pip install pyarrow)"
+        cols = self.columns()
+        table = {c: [_parquet(row.get(c)) for row in self.ordered()] for c in cols}
+        tmp = self.out / "results.parquet.part"
+        pq.write_table(pa.table(table), tmp)
+        tmp.replace(self.out / "results.parquet")
+        return ""
+
+    def close(self) -> None:
+        self.write_csv()
+        if self._jsonl is not None:
+            self._jsonl.close()
+            self._jsonl = None
+
+
+def _plain(row: dict) -> dict:
+    return {k: (v if not isinstance(v, float) or math.isfinite(v) else repr(v)) for k, v in row.items()
+            if k != "_log_bytes"}
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)          # every bit: the same number back
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def _parquet(v: Any) -> Any:
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v
