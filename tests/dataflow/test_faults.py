@@ -330,7 +330,7 @@ def test_a_corrupted_log_is_one_line_for_every_reader_and_recovers_but_its_bad_c
                                                    for p, c in zip("abcdefgh", "bcdefghi")), "alias"),
     ("[" * 5000 + "]" * 5000, "nest"),
     (None, "UTF-8"),
-])
+], ids=["an alias bomb", "5000 nested brackets", "binary garbage"])
 def test_hostile_yaml_is_refused_in_milliseconds_with_one_line(tmp_path, capsys, text, message):
     g = tmp_path / "g.yaml"
     if text is None:
@@ -347,7 +347,7 @@ def test_hostile_yaml_is_refused_in_milliseconds_with_one_line(tmp_path, capsys,
 @pytest.mark.parametrize("argv, message", [
     (["validate", "graphs/demo.yaml", "--set", "plant.gain=.nan"], "--set: plant.gain=.nan: expected a finite number, got nan"),
     (["run", "graphs/demo.yaml", "--duration", "abc"], "argument --duration"),
-])
+], ids=["a NaN param", "a bad --duration"])
 def test_bad_values_on_the_command_line_are_named(capsys, monkeypatch, argv, message):
     monkeypatch.chdir(ROOT)
     try:
