@@ -39,7 +39,7 @@ class InBuffer:
     """One input port of one component: the queue of (producer tick, sample or None) entries."""
 
     __slots__ = ("port", "topic", "policy", "tolerance", "delay", "src_period", "queue", "received",
-                 "held", "pending")
+                 "held", "pending", "event")
 
     def __init__(self, port: str, topic: str, policy: str, *, delay: int = 0, src_period: int = 1,
                  tolerance: int = 0):
@@ -53,6 +53,7 @@ class InBuffer:
         self.received = -1          # newest producer tick received (sample or marker)
         self.held: Sample | None = None
         self.pending: deque = deque()  # sync: samples not matched yet
+        self.event = None              # an events: input: the changes it applies
 
     def required(self, tick: int) -> int:
         """The producer tick this input must have received before the consumer runs ``tick``."""
@@ -107,6 +108,9 @@ class Node:
         self.outputs: dict[str, OutPort] = {
             name: OutPort(name, o.type, f"{comp.name}/{name}") for name, o in comp.outputs_spec.items()}
         self.out_list = list(self.outputs.values())
+        self._out_names = frozenset(self.outputs)
+        for b in inputs:             # an event's input applies its changes instead of feeding the step
+            b.event = self.events.get(b.port)
         self.next_tick = 0
         self.n_ticks = n_ticks
         self.triggers = [b for b in inputs if b.policy == "trigger"]
@@ -120,14 +124,19 @@ class Node:
         return self.next_tick >= self.n_ticks
 
     def ready(self) -> bool:
+        """Every input has what ``next_tick`` needs (:meth:`InBuffer.required`, inlined)."""
         k = self.next_tick
         for b in self.inputs:
-            if b.received < b.required(k):
+            j = k - b.delay
+            if j >= 0 and b.received < j - j % b.src_period:
                 return False
         return True
 
     def run_tick(self) -> None:
-        """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance."""
+        """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance.
+
+        The hot path of every run: :meth:`InBuffer.take` is inlined, and the step's
+        :class:`Inputs` takes the dict built here as its namespace (no copy)."""
         k = self.next_tick
         if self.rebases and k >= self.rebases[0][0]:
             self.start_ns = self.rebases.pop(0)[1]
@@ -135,10 +144,19 @@ class Node:
         values: dict[str, Any] = {}
         new = []
         for b in self.inputs:
-            got = b.take(k)
-            if b.port in self.events:
+            got = []
+            q = b.queue
+            if q:
+                j = k - b.delay
+                if j >= 0:
+                    req = j - j % b.src_period
+                    while q and q[0][0] <= req:
+                        smp = q.popleft()[1]
+                        if smp is not None:
+                            got.append(smp)
+            if b.event is not None:
                 if got:
-                    self._apply_event(k, now, self.events[b.port])
+                    self._apply_event(k, now, b.event)
                 continue
             if got:
                 new.append(b.port)
@@ -162,8 +180,11 @@ class Node:
                 values.update(matched)
         result = None
         if run:
+            inputs = _new_inputs(Inputs)
+            values["new"] = frozenset(new) if new else _NOTHING_NEW
+            inputs.__dict__ = values
             try:
-                result = self.comp.step(now, Inputs(values, new))
+                result = self.comp.step(now, inputs)
             except BaseException as exc:   # SystemExit and KeyboardInterrupt from a step too
                 self.failed = True
                 raise StepError(self.name, k, now, describe_exception(exc)) from exc
@@ -190,11 +211,10 @@ class Node:
             raise StepError(self.name, k, now, f"event: {describe_exception(exc)}") from exc
 
     def publish(self, k: int, now: int, result: dict | None) -> None:
-        if result:
+        if result and not self._out_names.issuperset(result):
             extra = set(result) - self.outputs.keys()
-            if extra:
-                raise StepError(self.name, k, now, f"step returned unknown output port(s) {sorted(extra)}"
-                                f" (declared: {', '.join(self.outputs) or 'none'})")
+            raise StepError(self.name, k, now, f"step returned unknown output port(s) {sorted(extra)}"
+                            f" (declared: {', '.join(self.outputs) or 'none'})")
         for out in self.out_list:
             v = result.get(out.name) if result else None
             s: Sample | None = None
@@ -206,12 +226,19 @@ class Node:
                 if type(msg) is not out.type and not same_schema(type(msg), out.type):
                     raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
                                     f"got {type(msg).__name__}")
-                s = Sample(t, out.seq, msg)
+                s = _new_sample(Sample, (t, out.seq, msg))
                 out.seq += 1
-            for b in out.local:
-                b.push(k, s)
+            entry = (k, s)
+            for b in out.local:       # InBuffer.push, inlined
+                b.queue.append(entry)
+                b.received = k
             if out.remote is not None:
                 out.remote(k, s)
+
+
+_new_inputs = object.__new__
+_new_sample = tuple.__new__
+_NOTHING_NEW: frozenset = frozenset()
 
 
 def describe_exception(exc: BaseException) -> str:

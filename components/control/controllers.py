@@ -165,7 +165,8 @@ class ModelFreeController(_Tracker):
         f1 = f2 = 0.0
         if inputs.f is not None:
             fe = inputs.f.value
-            _check_alphas(fe, lo.alpha, la.alpha)
+            if fe.alpha1 != lo.alpha or fe.alpha2 != la.alpha:
+                _check_alphas(fe, lo.alpha, la.alpha)
             f1 = fe.f1 if fe.valid1 else 0.0
             f2 = fe.f2 if fe.valid2 else 0.0
         err = errors_of(m, d)

@@ -221,14 +221,16 @@ class CommandLimiter:
 
     def limit(self, u1: float, u2: float) -> tuple[float, float]:
         t_lo, t_hi, s_lo, s_hi = self.bounds
-        t = saturate(u1, t_lo, t_hi)
-        s = saturate(u2, s_lo, s_hi)
+        t = t_lo if u1 < t_lo else t_hi if u1 > t_hi else u1        # saturate, written out: per step
+        s = s_lo if u2 < s_lo else s_hi if u2 > s_hi else u2
         prev = self.prev
         if prev is not None:
             if self.torque_step is not None:
-                t = saturate(t, prev[0] - self.torque_step, prev[0] + self.torque_step)
+                lo, hi = prev[0] - self.torque_step, prev[0] + self.torque_step
+                t = lo if t < lo else hi if t > hi else t
             if self.steer_step is not None:
-                s = saturate(s, prev[1] - self.steer_step, prev[1] + self.steer_step)
+                lo, hi = prev[1] - self.steer_step, prev[1] + self.steer_step
+                s = lo if s < lo else hi if s > hi else s
         self.prev = (t, s)
         return t, s
 
