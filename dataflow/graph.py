@@ -123,7 +123,7 @@ class RecordSpec:
     compression: str = "zstd"
     chunk_size: int = 1 << 20
     chunk_duration: int | None = 1_000_000_000   # [ns] of sim time a chunk spans at most (None: no bound);
-    # so a killed recorder loses at most that much of the run (the chunk it was building)
+    # so a killed recorder loses about that much of the run (the chunk it was building)
     ros2_names: bool = False     # channels named as ROS 2 topics: /component/port (dataflow.ros2)
 
 

@@ -13,11 +13,25 @@ A chunk is closed when its uncompressed records reach ``chunk_size`` bytes or, i
 chunk's first one: what a killed writer loses (the chunk it was building) is bounded by both.
 The statistics list message counts only for channels that have messages, as the ``mcap``
 package's writers do (MCAP checkers reject a count of 0 for a channel no message uses).
+
+With ``background=True`` (the recorder's choice) a closed chunk is compressed and written by a
+writer thread, off the caller's path: zstd, lz4, CRC and file writes release the GIL, so a
+realtime tick no longer waits for the few milliseconds a 1 MiB chunk takes.  The caller only
+appends messages to the chunk being built.  Everything written after the first chunk (chunks,
+metadata, the summary) goes through the thread in order, so the file's bytes are the same as
+without it; what is written before (header, schemas, channels, the first metadata: the set-up)
+is written at once, so a file that cannot be written fails in set-up.  At most ``QUEUE`` closed
+chunks wait for the thread (the caller blocks beyond: lossless, bounded memory); a killed
+process loses those and the chunk being built.  An error of the thread (a full disk) is raised
+by the caller's next call (:meth:`check`, :meth:`add_message` when it closes a chunk,
+:meth:`add_metadata`, :meth:`finish`), always the same exception.
 """
 
 from __future__ import annotations
 
+import queue
 import struct
+import threading
 import zlib
 from typing import BinaryIO
 
@@ -32,6 +46,7 @@ _MSG = struct.Struct("<BQHIQQ")       # opcode, length, channel, sequence, log_t
 _REC = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _NEVER = 1 << 64      # a publish time no message reaches
+QUEUE = 2             # closed chunks that may wait for the writer thread
 
 
 def _str(s: str) -> bytes:
@@ -56,7 +71,8 @@ class McapWriter:
     """Write an MCAP file to a binary stream (call :meth:`finish` to write the summary)."""
 
     def __init__(self, stream: BinaryIO, *, chunk_size: int = 1 << 20, compression: str = "zstd",
-                 profile: str = "", library: str = "dataflow", chunk_duration: int | None = None):
+                 profile: str = "", library: str = "dataflow", chunk_duration: int | None = None,
+                 background: bool = False):
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"unknown compression {compression!r}")
         if chunk_duration is not None and chunk_duration <= 0:
@@ -93,6 +109,10 @@ class McapWriter:
         self._c1 = 0
         self._crc = 0
         self._finished = False
+        self.background = background
+        self._jobs: queue.Queue | None = None    # the writer thread's work, once it runs
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None  # what the writer thread met (raised by the caller)
         self._write(MAGIC)
         self._write(_record(OP_HEADER, _str(profile) + _str(library)))
 
@@ -116,12 +136,54 @@ class McapWriter:
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
             n += got
 
+    # ----- the writer thread ----------------------------------------------------------------
+    def _submit(self, fn, *args) -> None:
+        """Run ``fn(*args)`` now, or in order on the writer thread once it runs."""
+        self.check()
+        if self._thread is None:
+            fn(*args)
+            return
+        while True:     # a full queue waits for the thread, unless the thread has failed
+            try:
+                self._jobs.put((fn, args), timeout=0.1)
+                return
+            except queue.Full:
+                self.check()
+
+    def _start_thread(self) -> None:
+        self._jobs = queue.Queue(maxsize=QUEUE)
+        self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        jobs = self._jobs
+        while True:
+            job = jobs.get()
+            if job is None:
+                return
+            if self._error is None:      # after a failure the rest is dropped (the file is cut there)
+                try:
+                    job[0](*job[1])
+                except BaseException as e:  # noqa: BLE001  (raised again by the caller)
+                    self._error = e
+
+    def check(self) -> None:
+        """Raise what the writer thread met, if anything."""
+        if self._error is not None:
+            raise self._error
+
+    def _join(self) -> None:
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join()
+            self._thread = None
+
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         self._n_schemas += 1
         sid = self._n_schemas
         rec = _record(OP_SCHEMA, _U16.pack(sid) + _str(name) + _str(encoding) + _bytes(data))
         self._schemas.append(rec)
-        self._write(rec)
+        self._submit(self._write, rec)
         return sid
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
@@ -132,7 +194,7 @@ class McapWriter:
                       + _map_ss(metadata or {}))
         self._channels.append(rec)
         self._counts[cid] = 0
-        self._write(rec)
+        self._submit(self._write, rec)
         return cid
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
@@ -159,18 +221,31 @@ class McapWriter:
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         self._flush_chunk()
         rec = _record(OP_METADATA, _str(name) + _map_ss(metadata))
+        self._n_metadata += 1
+        self._submit(self._write_metadata, name, rec)
+
+    def _write_metadata(self, name: str, rec: bytes) -> None:
         self._metadata_indexes.append(_record(OP_METADATA_INDEX, _U64.pack(self.pos) + _U64.pack(len(rec))
                                               + _str(name)))
-        self._n_metadata += 1
         self._write(rec)
 
     def _flush_chunk(self) -> None:
+        """Close the chunk being built and hand it to the file side (now, or the writer thread)."""
         buf = self._buf
         if not buf:
             return
+        job = (buf, self._index, self._c0 or 0, self._c1)
+        self._buf = bytearray()
+        self._index = {}
+        self._c0, self._c1 = None, 0
+        self._flush_at = _NEVER
+        if self.background and self._thread is None and not self._finished:
+            self._start_thread()      # the set-up is written: from the first chunk on, off the caller
+        self._submit(self._write_chunk, *job)
+
+    def _write_chunk(self, buf: bytearray, index: dict[int, list[int]], c0: int, c1: int) -> None:
         raw = bytes(buf)
         data = self._compress(raw) if self._compress else raw
-        c0, c1 = self._c0 or 0, self._c1
         body = (_U64.pack(c0) + _U64.pack(c1) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
                 + _str(self.compression) + _U64.pack(len(data)))
         chunk_start = self.pos
@@ -181,8 +256,8 @@ class McapWriter:
         chunk_len = self.pos - chunk_start
         idx_start = self.pos
         offsets = []
-        for cid in sorted(self._index):
-            entries = self._index[cid]
+        for cid in sorted(index):
+            entries = index[cid]
             n = len(entries) // 2
             self._counts[cid] += n
             self._n_messages += n
@@ -199,16 +274,21 @@ class McapWriter:
         if self._t0 is None or c0 < self._t0:
             self._t0 = c0
         self._t1 = max(self._t1, c1)
-        self._buf = bytearray()
-        self._index = {}
-        self._c0, self._c1 = None, 0
-        self._flush_at = _NEVER
 
     def finish(self) -> None:
+        """Write the last chunk and the summary; with a writer thread, wait for it and end it."""
         if self._finished:
+            self.check()
             return
-        self._flush_chunk()
         self._finished = True
+        try:
+            self._flush_chunk()
+            self._submit(self._write_summary)
+        finally:
+            self._join()
+        self.check()
+
+    def _write_summary(self) -> None:
         self._write(_record(OP_DATA_END, _U32.pack(self._crc)))
         summary_start = self.pos
         scrc = 0

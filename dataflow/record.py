@@ -5,10 +5,13 @@ One channel per topic (``component/port``), ``log_time`` = the sample's time ``t
 with latency; replay uses it to publish the sample on the same tick), the sample's ``seq`` as
 the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
 message encoding (the wire bytes as they are, which Foxglove and ROS 2 tools read).  The file is
-chunked (zstd by default) and indexed, so a time window reads without scanning.  A chunk is
+chunked (zstd by default) and indexed, so a time window reads without scanning; a closed chunk
+is compressed and written by the writer's thread, off the tick's path.  A chunk is
 written when it holds ``chunk_size`` bytes (1 MiB: about 4 s of the SIL graphs) or, with
 ``chunk_duration`` (the graph's ``record: {chunk_duration: 1s}``), when it spans that much sim
-time: a killed recorder loses only the chunk it was building, so at most that much.  Metadata
+time: a killed recorder loses the chunk it was building (at most that much) and the closed
+chunks its writer thread had not written yet (milliseconds of wall time; at most
+:data:`~dataflow.mcap_writer.QUEUE`).  Metadata
 ``dataflow.run`` holds the graph as run, the run id, the seeds and the package versions;
 ``dataflow.summary`` (written on every way out, normal or not) says how the run ended.
 
@@ -75,12 +78,12 @@ class Recorder(Component):
             raise ValueError("recorder: no output path")
         path = pathlib.Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        # unbuffered: each chunk reaches the file when the writer finishes it, so a killed
-        # process loses at most the chunk being built (see `dataflow recover`)
+        # unbuffered: each chunk reaches the file when the writer thread has compressed it, so a
+        # killed process loses only the chunks not written yet (see `dataflow recover`)
         self._file = open(path, "wb", buffering=0)
         w = McapWriter(self._file, chunk_size=self.params.chunk_size, compression=self.params.compression,
                        profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip(),
-                       chunk_duration=self.params.chunk_duration)
+                       chunk_duration=self.params.chunk_duration, background=True)
         self.writer = w
         schemas: dict[str, int] = {}
         topics: dict[str, type[Message]] = {t: m for t, m in self.info.get("topics", {}).items()
@@ -107,7 +110,9 @@ class Recorder(Component):
         w.add_metadata("dataflow.run", meta)
 
     def step(self, now: int, inputs: Any) -> None:
-        add = self.writer.add_message
+        w = self.writer
+        w.check()          # a chunk the writer thread could not write (a full disk) fails this tick
+        add = w.add_message
         ch = self._channels
         n = 0
         for topic, samples in inputs.__dict__.items():

@@ -24,7 +24,7 @@ from dataflow.compare import compare_logs
 from dataflow.graph import GraphError, load_graph, parse_graph
 from dataflow.log import LogError, iter_samples, log_info, read_topic
 from dataflow.mcap_read import fast_messages
-from dataflow.mcap_writer import McapWriter
+from dataflow.mcap_writer import QUEUE, McapWriter
 from dataflow.recover import recover
 from dataflow.runtime import run_metadata
 from dataflow.single import run_single
@@ -484,7 +484,7 @@ def test_recover_onto_a_read_only_or_full_filesystem(chunky, tmp_path, options, 
     assert p.stderr == f"error: {out}: cannot write the recovered log ({error})\n"
 
 
-# -- a killed recorder loses at most one chunk_duration ---------------------------------------------
+# -- a killed recorder loses at most one chunk_duration (and what its writer thread had queued) --------
 
 class KillAt(Component):
     """SIGKILLs its own process at a tick (a recorder killed mid-run, at a known sim time)."""
@@ -513,9 +513,11 @@ components:
 
 @pytest.mark.parametrize("chunk_duration, kept", [("1s", 1400), ("250ms", 1550), ("null", 0), (None, 1400)])
 def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_duration, kept):
-    """Killed at t = 8 s (tick 1600), the recorder had written ticks 0..1599; it loses the chunk
-    it was building: [7, 8) s with 1 s chunks (the default), [7.75, 8) s with 250 ms ones; and
-    with only the 1 MiB bound (null), all of it (1600 samples of 43 bytes are 69 KB)."""
+    """Killed at t = 8 s (tick 1600), the recorder had closed the chunks up to ``kept``; it loses
+    the chunk it was building: [7, 8) s with 1 s chunks (the default), [7.75, 8) s with 250 ms
+    ones; and with only the 1 MiB bound (null), all of it (1600 samples of 43 bytes are 69 KB).
+    The writer thread may not have written the last QUEUE closed chunks yet (a few ms of wall
+    time, much sim time in this fast run): those are lost too, whole, never a part of one."""
     g = tmp_path / "killed.yaml"
     g.write_text(KILLED.format(extra=f", chunk_duration: {chunk_duration}" if chunk_duration else ""))
     log, out = tmp_path / "k.mcap", tmp_path / "rec.mcap"
@@ -525,10 +527,14 @@ def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_durati
     r = recover(log, out)
     assert r.lost == []                          # the chunks written are whole
     seqs = [m[3] for m in log_messages(out) if m[0] == "src/out"]
-    assert seqs == list(range(kept))             # a prefix: every sample before t = kept * 5 ms
     dur = load_graph(g).record.chunk_duration
-    bound = 1600 if dur is None else dur // 5_000_000
-    assert 1600 - kept <= bound
+    chunk = None if dur is None else dur // 5_000_000     # ticks a chunk spans
+    assert seqs == list(range(len(seqs)))        # a prefix: every sample before t = len * 5 ms
+    if chunk is None:
+        assert seqs == []
+    else:
+        assert len(seqs) % chunk == 0 and kept - QUEUE * chunk <= len(seqs) <= kept, len(seqs)
+        assert 1600 - len(seqs) <= (1 + QUEUE) * chunk
 
 
 # -- the log's versions --------------------------------------------------------------------------------
