@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 import struct
 
+import numpy as np
+
 from dataflow import Message
 from dataflow.message import Encoded
 
@@ -231,9 +233,12 @@ def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, flo
             cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
-def _header(buf: bytearray, t_ns: int, frame: bytes) -> None:
+def _header(buf: bytearray, t_ns: int, frame: bytes) -> int:
+    """Append a std_msgs/Header; return the offset of its stamp."""
     buf += b"\0" * ((-(len(buf) - 4)) % 4)
+    at = len(buf)
     buf += _STAMP_FRAME.pack(t_ns // 1_000_000_000, t_ns % 1_000_000_000, len(frame) + 1) + frame + b"\0"
+    return at
 
 
 def _pose(buf: bytearray, x: float, y: float, z: float, q: tuple) -> None:
@@ -285,11 +290,37 @@ class Path(Encoded):
     def of(cls, t_ns: int, xs, ys, yaws, frame: str = "map") -> "Path":
         """The path through the points (xs, ys) [m] (z 0) with headings ``yaws`` [rad], each pose
         stamped ``t_ns`` too."""
+        return cls.template(xs, ys, yaws, frame).at(t_ns)
+
+    @classmethod
+    def template(cls, xs, ys, yaws, frame: str = "map") -> "PathTemplate":
+        """The path's bytes built once (a Python loop: milliseconds for 600 poses); its
+        :meth:`PathTemplate.at` stamps a copy (microseconds), for a component that publishes the
+        same path again and again."""
+        return PathTemplate(cls, xs, ys, yaws, frame)
+
+
+class PathTemplate:
+    """A :class:`Path`'s CDR bytes with every stamp at a known offset."""
+
+    def __init__(self, cls: type[Path], xs, ys, yaws, frame: str):
         f = frame.encode()
         buf = bytearray(b"\x00\x01\x00\x00")
-        _header(buf, t_ns, f)
+        stamps = [_header(buf, 0, f)]
         buf += struct.pack("<I", len(xs))
         for x, y, yaw in zip(xs, ys, yaws):
-            _header(buf, t_ns, f)
+            stamps.append(_header(buf, 0, f))
             _pose(buf, float(x), float(y), 0.0, (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))
-        return cls.from_bytes(bytes(buf))
+        self.cls = cls
+        self.raw = bytes(buf)
+        at = np.asarray(stamps, dtype=np.intp) // 4     # stamps are 4-aligned: indexes of uint32 words
+        self._sec, self._nsec = at, at + 1
+
+    def at(self, t_ns: int) -> Path:
+        buf = bytearray(self.raw)
+        words = np.frombuffer(buf, dtype="<u4")
+        words[self._sec] = np.int32(t_ns // 1_000_000_000).view(np.uint32)
+        words[self._nsec] = t_ns % 1_000_000_000
+        m = self.cls.__new__(self.cls)
+        m._raw, m._vals = bytes(buf), None
+        return m

@@ -183,6 +183,9 @@ def _report_run(g, res) -> int:
     if len(res.errors) > 1:
         where += f"; {len(res.errors) - 1} more error(s): " + "; ".join(res.errors[1:])
     over = f", {res.overruns} overrun(s), worst {res.worst_overrun_ms:.2f} ms" if g.clock.mode == "realtime" else ""
+    if res.lateness:     # realtime: p99.9 of how late ticks were released, and of their response time
+        rel, resp = res.lateness["release"], res.lateness["response"]
+        over += f", p99.9 release late {rel['p999_ms']:.2f} ms, response {resp['p999_ms']:.2f} ms"
     if res.overruns_by_component:
         over += " (last to finish: " + ", ".join(f"{k} {n}" for k, n in res.overruns_by_component.items()) + ")"
     if res.status == "completed":

@@ -8,7 +8,10 @@ It decides the *horizon*, the last tick the executors may run:
 - ``realtime``: tick k is released at ``start + k * period / speed`` of the wall clock; a tick that
   completes after its deadline (the release of the next tick) is an overrun, counted, reported at
   the end and recorded (``clock/overrun``).  A late clock keeps its schedule: the ticks behind are
-  released at once, so the run catches up rather than drifting.
+  released at once, so the run catches up rather than drifting.  How late each tick was
+  released (the clock's own lateness: a busy process, the OS waking it late) and how long after
+  its release each tick completed (its response time; an overrun is a response past the period)
+  are kept as histograms of 10 us bins, reported at the end as percentiles (:class:`Lateness`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-__all__ = ["Clock", "wall_ns", "monotonic_ns", "Overruns"]
+__all__ = ["Clock", "wall_ns", "monotonic_ns", "Overruns", "Lateness"]
 
 
 def wall_ns() -> int:
@@ -47,6 +50,39 @@ class Overruns:
             self.events.append((tick, late_ns))
 
 
+class Lateness:
+    """A histogram of durations in 10 us bins (bounded memory however long the run)."""
+
+    BIN_NS = 10_000
+
+    def __init__(self) -> None:
+        self.bins: dict[int, int] = {}
+        self.count = 0
+        self.max_ns = 0
+
+    def add(self, ns: int) -> None:
+        b = max(0, ns) // self.BIN_NS
+        self.bins[b] = self.bins.get(b, 0) + 1
+        self.count += 1
+        if ns > self.max_ns:
+            self.max_ns = ns
+
+    def quantile_ms(self, q: float) -> float:
+        """The upper edge of the bin holding the q-quantile [ms] (0 for no samples)."""
+        if not self.count:
+            return 0.0
+        rank, seen = q * self.count, 0
+        for b in sorted(self.bins):
+            seen += self.bins[b]
+            if seen >= rank:
+                return min((b + 1) * self.BIN_NS, self.max_ns) / 1e6
+        return self.max_ns / 1e6
+
+    def summary(self) -> dict[str, float]:
+        return {"p50_ms": self.quantile_ms(0.5), "p99_ms": self.quantile_ms(0.99),
+                "p999_ms": self.quantile_ms(0.999), "max_ms": self.max_ns / 1e6, "ticks": self.count}
+
+
 class Clock:
     """Horizon keeper for one run."""
 
@@ -61,6 +97,8 @@ class Clock:
         self.start_ns: int | None = None
         self.released = -1
         self.overruns = Overruns()
+        self.release_late = Lateness()    # realtime: now - scheduled release, as each tick is released
+        self.response = Lateness()        # realtime: completion - scheduled release
         self._checked = -1     # realtime: last tick whose deadline was checked
         self.paused = False
         self._anchor_tick = 0  # realtime: release_time(k) = start + (k - anchor) * period / speed
@@ -121,8 +159,9 @@ class Clock:
         else:
             now = time.monotonic_ns()
             h = self.released
-            while h + 1 < self.n_ticks and self.release_time(h + 1) <= now:
+            while h + 1 < self.n_ticks and (due := self.release_time(h + 1)) <= now:
                 h += 1
+                self.release_late.add(now - due)
         self.released = min(max(self.released, h), self.n_ticks - 1)
         return self.released
 
@@ -153,10 +192,17 @@ class Clock:
         for k in range(self._checked + 1, progress + 1):
             if k <= self._no_deadline:
                 continue
+            self.response.add(now - self.release_time(k))
             deadline = self.release_time(k + 1)
             if now > deadline:
                 self.overruns.add(k, now - deadline)
                 late.append((k, now - deadline))
         self._checked = progress
         return late
+
+    def lateness(self) -> dict[str, dict[str, float]]:
+        """Realtime: the percentiles of release lateness and response time ({} in sim mode)."""
+        if self.mode != "realtime":
+            return {}
+        return {"release": self.release_late.summary(), "response": self.response.summary()}
 

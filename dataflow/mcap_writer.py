@@ -29,6 +29,7 @@ by the caller's next call (:meth:`check`, :meth:`add_message` when it closes a c
 
 from __future__ import annotations
 
+import os
 import queue
 import struct
 import threading
@@ -47,6 +48,7 @@ _REC = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _NEVER = 1 << 64      # a publish time no message reaches
 QUEUE = 2             # closed chunks that may wait for the writer thread
+NICE = 10             # the writer thread's nice value (Linux), above the process's 0
 
 
 def _str(s: str) -> bytes:
@@ -156,6 +158,10 @@ class McapWriter:
         self._thread.start()
 
     def _drain(self) -> None:
+        try:    # Linux: a thread's own nice value; the tick's threads come first when cores are short
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), NICE)
+        except (AttributeError, OSError):
+            pass
         jobs = self._jobs
         while True:
             job = jobs.get()
@@ -249,12 +255,12 @@ class McapWriter:
         body = (_U64.pack(c0) + _U64.pack(c1) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
                 + _str(self.compression) + _U64.pack(len(data)))
         chunk_start = self.pos
-        # header and records written separately: no copy of the compressed data
         head = _REC.pack(OP_CHUNK, len(body) + len(data)) + body
-        self._write(head)
-        self._write(data)
-        chunk_len = self.pos - chunk_start
-        idx_start = self.pos
+        chunk_len = len(head) + len(data)
+        # the chunk and its message indexes in one write: each write (and CRC) releases the GIL,
+        # and a writer thread takes it back from the tick's thread each time
+        parts = [head, data]
+        at = idx_start = chunk_start + chunk_len
         offsets = []
         for cid in sorted(index):
             entries = index[cid]
@@ -262,8 +268,11 @@ class McapWriter:
             self._counts[cid] += n
             self._n_messages += n
             arr = struct.pack(f"<{len(entries)}Q", *entries)
-            offsets.append((cid, self.pos))
-            self._write(_record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(arr)) + arr))
+            offsets.append((cid, at))
+            rec = _record(OP_MESSAGE_INDEX, _U16.pack(cid) + _U32.pack(len(arr)) + arr)
+            parts.append(rec)
+            at += len(rec)
+        self._write(b"".join(parts))
         idx_len = self.pos - idx_start
         offs = b"".join(_U16.pack(c) + _U64.pack(o) for c, o in offsets)
         self._chunk_indexes.append(_record(OP_CHUNK_INDEX, _U64.pack(c0) + _U64.pack(c1) + _U64.pack(chunk_start)

@@ -54,6 +54,7 @@ class RunResult:
     errors: list[str] = field(default_factory=list)   # every failure, the first one is ``error``
     log_note: str = ""             # "" or why the log is not whole (see :func:`log_state`)
     notes: list[str] = field(default_factory=list)   # what components had to say at the end (``notes``)
+    lateness: dict[str, dict[str, float]] = field(default_factory=dict)   # realtime: Clock.lateness()
 
     @property
     def realtime_factor(self) -> float:
@@ -63,7 +64,8 @@ class RunResult:
         return {"status": self.status, "ticks": self.ticks, "sim_time_s": self.sim_time_s,
                 "wall_s": round(self.wall_s, 6), "overruns": self.overruns,
                 "worst_overrun_ms": round(self.worst_overrun_ms, 3), "error": self.error,
-                "errors": list(self.errors), "overruns_by_component": dict(self.overruns_by_component)}
+                "errors": list(self.errors), "overruns_by_component": dict(self.overruns_by_component),
+                **({"lateness": self.lateness} if self.lateness else {})}
 
     def fail(self, message: str) -> None:
         """Count a failure; the first one decides the status and the error line.  A component

@@ -131,7 +131,7 @@ class SingleRun:
         ticks = self.ex.progress + 1
         res = RunResult(self.run_id, "completed", ticks, ticks * clk.period_ns / 1e9, wall, None,
                         overruns=self.clock.overruns.count,
-                        worst_overrun_ms=self.clock.overruns.worst_ns / 1e6)
+                        worst_overrun_ms=self.clock.overruns.worst_ns / 1e6, lateness=self.clock.lateness())
         with self._state:
             res.status, res.errors = self.status, list(self.errors)
             res.error = res.errors[0] if res.errors else None

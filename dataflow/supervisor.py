@@ -219,7 +219,7 @@ class MultiRun:
         res = RunResult(self.run_id, status, ticks, ticks * self.clk.period_ns / 1e9, wall, None,
                         overruns=self.clock.overruns.count, worst_overrun_ms=self.clock.overruns.worst_ns / 1e6,
                         overruns_by_component=by, error=errors[0] if errors else None, processes=len(self.procs),
-                        errors=list(errors))
+                        errors=list(errors), lateness=self.clock.lateness())
         return res
 
     def start(self) -> None:

@@ -69,7 +69,7 @@ class RecordedReference(Component):
                 _BUILT.pop(next(iter(_BUILT)))
             _BUILT[key] = traj
         self.traj = traj
-        self._path_points = _path_points(traj, p.path_spacing)
+        self._path = Path.template(*_path_points(traj, p.path_spacing), frame=p.frame)
 
     def reset(self) -> None:
         self._next_path = 0
@@ -91,7 +91,7 @@ class RecordedReference(Component):
     def step(self, now, inputs):
         out = {"target": Reference(**self.traj.at(now * 1e-9 - self.params.time_offset))}
         if now >= self._next_path:
-            out["path"] = Path.of(now, *self._path_points, frame=self.params.frame)
+            out["path"] = self._path.at(now)
             period = int(round(self.params.path_period * 1e9))
             self._next_path = now + period if period > 0 else float("inf")
         return out

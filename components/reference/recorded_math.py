@@ -77,11 +77,14 @@ class ReferenceTrajectory:
     torque_rec: np.ndarray
     steer_rec: np.ndarray
 
+    def __post_init__(self) -> None:
+        # one (n, signals) array: one interpolation weight for all signals (built here, not on
+        # the first tick: a realtime run's tick 0 would pay its milliseconds)
+        self._table = np.column_stack([getattr(self, n) for n in _SIGNALS])
+
     def at(self, t: float) -> dict[str, float]:
         """Values at time t [s] (linear interpolation; held at the ends; 'valid' says which)."""
-        table = self.__dict__.get("_table")
-        if table is None:   # one (n, signals) array: one interpolation weight for all signals
-            table = self.__dict__["_table"] = np.column_stack([getattr(self, n) for n in _SIGNALS])
+        table = self._table
         tt = self.t
         n = len(tt)
         if t <= tt[0]:

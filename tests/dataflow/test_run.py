@@ -1,5 +1,6 @@
 """Whole runs: the determinism contract, failures, signals, realtime pacing."""
 
+import json
 import os
 import pathlib
 import signal
@@ -171,6 +172,12 @@ def test_realtime_paces_ticks_and_counts_overruns(tmp_path):
     r = run_single(g, record_path=tmp_path / "rt.mcap", progress=False)
     assert r.status == "completed" and r.ticks == 40
     assert r.wall_s >= 0.195
+    # every tick's release lateness and response time are counted; the log's summary has them
+    late = r.lateness
+    assert late["release"]["ticks"] == 40 and late["response"]["ticks"] == 40
+    assert 0 <= late["release"]["p50_ms"] <= late["release"]["p999_ms"] <= late["release"]["max_ms"]
+    assert 0 < late["response"]["p50_ms"] <= late["response"]["p999_ms"] <= late["response"]["max_ms"]
+    assert json.loads(read_metadata(tmp_path / "rt.mcap")["dataflow.summary"]["lateness"]) == late
     # at speed 10000 a tick lasts 0.5 us of wall time: every tick overruns, and the log says so
     g = load_graph(ROOT / "graphs" / "demo.yaml", ["clock.duration=0.5s", "clock.mode=realtime",
                                                     "clock.speed=10000"])
