@@ -50,12 +50,13 @@ class Plan:
     probe_s: float = 20.0       # step-cost runs [s simulated]
     campaign_cases: int = 16    # bench/campaign.py: SIL cases a campaign
     campaign_s: float = 60.0    # [s simulated] a case
+    realtime_s: float = 60.0    # [s] of a realtime SIL run (wall time too)
 
     @classmethod
     def quick(cls) -> "Plan":
         return cls(sil_s=5.0, loop_ticks_multi=5000, loop_ticks_single=30000, pingpong_ticks=3000,
                    burst_ticks_local=10000, burst_ticks_remote=3000, probe_s=5.0, campaign_cases=6,
-                   campaign_s=20.0)
+                   campaign_s=20.0, realtime_s=10.0)
 
 
 # ---------------------------------------------------------------- running one command
@@ -300,6 +301,35 @@ def startup(tree, plan, scratch, shared):
     return res
 
 
+OVERRUNS = re.compile(r"(\d+) overrun\(s\)")
+LATE = re.compile(r"p99\.9 release late ([\d.]+) ms, response ([\d.]+) ms")
+SIL_PERIOD_MS = 5.0
+
+
+def realtime(tree, plan, scratch, shared):
+    """sil.yaml in realtime mode at 200 Hz for ``realtime_s``, recording, single- and
+    multi-process: its overruns, and the 99.9th percentile of how late the clock released a
+    tick (and of a tick's response: release to completion) over the period.  A tree whose end
+    line does not give the percentiles (older than 004fd66) yields the overruns only."""
+    out = {}
+    tag = f"{plan.realtime_s:g}s"
+    for procs in ("single", "multi"):
+        done = run_py(tree, ["-m", "dataflow", "run", SIL, "--mode", "realtime", "--duration", tag,
+                             "--processes", procs, "--record", str(scratch / f"rt_{procs}.mcap")],
+                      timeout=plan.realtime_s * 3 + 120)
+        e = end_line(done.stdout)
+        line = [ln for ln in done.stdout.splitlines() if " completed: " in ln][-1]
+        m = OVERRUNS.search(line)
+        out[f"realtime_overruns_{tag}_{procs}"] = int(m.group(1)) if m else 0
+        late = LATE.search(line)
+        if late:
+            out[f"realtime_lateness_p999_ratio_{procs}"] = float(late.group(1)) / SIL_PERIOD_MS
+            out[f"realtime_response_p999_ratio_{procs}"] = float(late.group(2)) / SIL_PERIOD_MS
+        if e.ticks != round(plan.realtime_s * 1000 / SIL_PERIOD_MS):
+            raise BenchError(f"realtime {procs}: {e.ticks} ticks")
+    return out
+
+
 def live(tree, plan, scratch, shared):
     """sil.yaml in one process, sim mode, recording, with one Foxglove client attached
     (tests/live/client.mjs, the third-party npm libraries) against the same run without --live,
@@ -360,6 +390,7 @@ class Measure:
     name: str
     fn: object
     keys: tuple[str, ...]       # what it yields ("step_us." is a prefix)
+    by_default: bool = True     # False: only when named with --only (a long wall-clock run)
 
 
 MEASURES = (
@@ -376,4 +407,7 @@ MEASURES = (
     Measure("startup", startup, ("startup_floor_s", *STARTUP, *(k[:-2] + "_x" for k in STARTUP))),
     Measure("step_costs", step_costs, ("step_us.",)),
     Measure("live", live, ("sil_realtime_factor_live", "live_overhead")),
+    Measure("realtime", realtime, tuple(f"{k}_{p}" for p in ("single", "multi") for k in (
+        "realtime_overruns_60s", "realtime_overruns_10s", "realtime_lateness_p999_ratio",
+        "realtime_response_p999_ratio")), by_default=False),
 )

@@ -6,6 +6,7 @@
     python bench/run.py --baseline HEAD --quick      # A/A: how far apart identical code lands here
     python bench/run.py                              # the working tree alone (3 repeats)
     python bench/run.py --only campaign              # campaign throughput and efficiency (bench/campaign.py)
+    python bench/run.py --only realtime              # 60 s realtime SIL runs: overruns, lateness (not by default)
 
 With --baseline, REV is checked out into a temporary git worktree (removed at the end, on
 Ctrl-C or failure too).  Every measurement of bench/measures.py then runs for both trees,
@@ -74,6 +75,12 @@ KEYS = {   # key -> (unit, "higher" or "lower" is better, what)
     "compare_msgs_per_s": ("msg/s", "higher", "dataflow compare of two SIL logs"),
     "sil_realtime_factor_live": ("x", "higher", "sil_single with --live and one Foxglove client (tests/live)"),
     "live_overhead": ("x", "higher", "sil_realtime_factor_live / a run without --live, back to back; target >= 0.9"),
+    **{f"realtime_overruns_{d}_{p}": ("n", "lower", f"overruns of a {d} realtime sil.yaml run, {p}-process, "
+                                      "recording; target 0") for d in ("60s", "10s") for p in ("single", "multi")},
+    **{f"realtime_lateness_p999_ratio_{p}": ("x", "lower", f"p99.9 of the clock's release lateness / the period, "
+                                             f"{p}-process; target < 0.1") for p in ("single", "multi")},
+    **{f"realtime_response_p999_ratio_{p}": ("x", "lower", f"p99.9 of a tick's release-to-completion / the "
+                                             f"period, {p}-process") for p in ("single", "multi")},
     **{k: (unit, "lower" if unit == "s" else "higher", what) for k, (unit, what) in C.KEYS.items()},
 }
 PREFIXES = {"step_us.": ("us", "lower", "step() alone, median over the run (bench/probe_steps.py)"),
@@ -149,6 +156,8 @@ def wanted(keys: tuple[str, ...], only: list[str]) -> bool:
 
 
 def chosen(only: list[str]) -> list[M.Measure]:
+    if not only:
+        return [m for m in MEASURES if m.by_default]
     return [m for m in MEASURES if m.name in only or wanted(m.keys, only)]
 
 
