@@ -1,13 +1,19 @@
 """Zenoh session, key naming and the wire codec.
 
-Keys: ``dataflow/<run-id>/<component>/<port>`` for data, ``dataflow/<run-id>/_ctl/...`` for the
-run's control traffic, ``dataflow/<run-id>/_live/<process>/<component>`` and (workers that are
+Keys: ``dataflow/<run-id>/_link/<from process>/<to process>`` for data (every sample one
+process sends another rides on one link), ``dataflow/<run-id>/_ctl/...`` for the run's control
+traffic, ``dataflow/<run-id>/_live/<process>/<component>`` and (workers that are
 clients of a host's router) ``dataflow/<run-id>/_ready/<process>`` for liveliness.  The run id
 keeps runs apart.
 
-A data payload is a 25-byte header (tick, t, seq, flag) followed by the message's bytes; a flag of
-0 is the "nothing this tick" marker, which carries no message.  Publishers are reliable with
-congestion control BLOCK (lossless) and ``express`` (no batching delay).  Every setting here,
+A link's payload is a batch of frames, each a 31-byte header (topic id, message length, tick, t,
+seq, flag) followed by the message's bytes: the samples a process published for that peer during
+one pass of its executor (usually one tick), in the order they were published, so one put and one
+callback carry what a tick sends instead of one per sample.  A flag of 0 is the "nothing this
+tick" marker, which carries no message.  The topic id is the topic's index in the sorted list of
+the graph's topics (:func:`topic_ids`), which every process computes from the same graph.
+Publishers are reliable with congestion control BLOCK (lossless) and ``express`` (no batching
+delay).  Every setting here,
 and the measurements behind it: ``docs/transport.md``.
 """
 
@@ -20,10 +26,10 @@ import struct
 import threading
 from typing import Any
 
-__all__ = ["data_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
-           "wait_peers", "HEADER", "MAX_PAYLOAD", "encode", "decode_header", "DecodeError"]
+__all__ = ["link_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
+           "wait_peers", "FRAME", "MAX_PAYLOAD", "encode_frame", "frames", "topic_ids", "DecodeError"]
 
-HEADER = struct.Struct("<qqqB")
+FRAME = struct.Struct("<HIqqqB")     # topic id, message length, tick, t, seq, flag
 #: [bytes] the largest payload one zenoh put may carry: the low-latency transport does not fragment
 #: and loses a message of about 49,140 B or more without an error at the sender (docs/transport.md)
 MAX_PAYLOAD = 48 * 1024
@@ -35,8 +41,8 @@ class DecodeError(ValueError):
     pass
 
 
-def data_key(run_id: str, topic: str) -> str:
-    return f"dataflow/{run_id}/{topic}"
+def link_key(run_id: str, src: str = "*", dst: str = "*") -> str:
+    return f"dataflow/{run_id}/_link/{src}/{dst}"
 
 
 def ctl_key(run_id: str, what: str) -> str:
@@ -51,19 +57,35 @@ def ready_key(run_id: str, process: str = "*") -> str:
     return f"dataflow/{run_id}/_ready/{process}"
 
 
-def encode(tick: int, sample: Any) -> bytes:
+def topic_ids(topics) -> dict[str, int]:
+    """topic -> its id on the wire: its index among the graph's topics, sorted."""
+    return {t: i for i, t in enumerate(sorted(topics))}
+
+
+def encode_frame(tid: int, tick: int, sample: Any) -> bytes:
     if sample is None:
-        return HEADER.pack(tick, 0, 0, _MARK)
-    return HEADER.pack(tick, sample.t, sample.seq, _DATA) + sample.value._raw
+        return FRAME.pack(tid, 0, tick, 0, 0, _MARK)
+    raw = sample.value._raw
+    return FRAME.pack(tid, len(raw), tick, sample.t, sample.seq, _DATA) + raw
 
 
-def decode_header(buf: bytes) -> tuple[int, int, int, bool]:
-    if len(buf) < HEADER.size:
-        raise DecodeError(f"{len(buf)} bytes is shorter than the {HEADER.size}-byte sample header")
-    tick, t, seq, flag = HEADER.unpack_from(buf, 0)
-    if flag not in (_MARK, _DATA):
-        raise DecodeError(f"bad sample flag {flag}")
-    return tick, t, seq, flag == _DATA
+def frames(buf: bytes):
+    """The frames of a link's payload: (topic id, tick, t, seq, message bytes or None)."""
+    at, end, size, unpack = 0, len(buf), FRAME.size, FRAME.unpack_from
+    while at < end:
+        if end - at < size:
+            raise DecodeError(f"{end - at} bytes left is shorter than the {size}-byte frame header")
+        tid, n, tick, t, seq, flag = unpack(buf, at)
+        at += size
+        if flag == _DATA:
+            if at + n > end:
+                raise DecodeError(f"a frame of {n} bytes overruns its batch by {at + n - end}")
+            yield tid, tick, t, seq, buf[at:at + n]
+            at += n
+        elif flag == _MARK:
+            yield tid, tick, 0, 0, None
+        else:
+            raise DecodeError(f"bad sample flag {flag}")
 
 
 def free_port(host: str = "127.0.0.1") -> int:

@@ -9,7 +9,8 @@ graph, a failure at once, and how its teardown went.  SIGUSR1 dumps its threads'
 
 Threads: the *body* thread opens the session and sets the components up; steps run inside zenoh's
 callbacks (a sample or a horizon update arrives, the ready steps run at once and publish, so a
-hop costs one delivery and no thread hand-off); the *main* thread watches: it ends the worker on
+hop costs one delivery and no thread hand-off; what a pass of the executor sends another process
+goes in one put on the link to it, and arrives in one callback); the *main* thread watches: it ends the worker on
 a stop, a failure, SIGTERM or a lost supervisor, names a call that does not return (the tick
 timeout), and tears the components down.  The recorder closes the log last, with the summary the
 supervisor sends once every process has torn down (so teardown errors are in the log).
@@ -36,8 +37,8 @@ from .graph import RECORDER, parse_graph, tap_params
 from .runtime import (RunError, build_nodes, close_recorder, component_notes, start_components,
                       teardown_components)
 from .sample import Sample
-from .transport import (DecodeError, ctl_key, data_key, decode_header, encode, MAX_PAYLOAD, live_key, open_listening,
-                        open_session, poll_tokens, publisher, ready_key, wait_peers)
+from .transport import (FRAME, MAX_PAYLOAD, DecodeError, ctl_key, encode_frame, frames, link_key, live_key,
+                        open_listening, open_session, poll_tokens, publisher, ready_key, topic_ids, wait_peers)
 
 _Q = struct.Struct("<q")
 
@@ -109,6 +110,9 @@ class Worker:
         self.set_up: list[Node] = []
         self.session = None
         self._declared: list = []
+        self.links: dict[str, _Link] = {}      # process -> the link this one sends it samples on
+        self._flush: list = []
+        self._names: dict[int, str] = {}
         self.types = self.graph.topics
 
     # ----- zenoh wiring ------------------------------------------------------------------------
@@ -148,29 +152,50 @@ class Worker:
         self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
 
     def _declare_data(self) -> None:
-        consumers: dict[str, set] = {}
+        """A link to each process that reads an output of this one (one publisher; the samples of
+        a pass of the executor batched), and one subscriber for the links of the others to this
+        one."""
+        ids = topic_ids(self.types)
+        self._names = {i: t for t, i in ids.items()}
+        readers: dict[str, set] = {}
         for c in self.graph.components.values():
             for e in c.inputs:
-                consumers.setdefault(e.topic, set()).add(self.graph.components[c.name].process)
+                readers.setdefault(e.topic, set()).add(c.process)
         for n in self.nodes:
             for out in n.out_list:
-                if consumers.get(out.topic, set()) - {self.process}:
-                    pub = publisher(self.session, data_key(self.run_id, out.topic))
-                    self._declared.append(pub)
-                    out.remote = _sender(pub, out.topic)
-        for topic in self.ex.remote_topics():
-            self._declared.append(self.session.declare_subscriber(data_key(self.run_id, topic),
-                                                                  self._receiver(topic)))
+                dsts = sorted(readers.get(out.topic, set()) - {self.process})
+                if dsts:
+                    out.remote = _sender([self._link(d) for d in dsts], ids[out.topic], out.topic)
+        self._flush = [link.flush for link in self.links.values()]
+        if self.ex.remote_topics():
+            self._declared.append(self.session.declare_subscriber(link_key(self.run_id, "*", self.process),
+                                                                  self._receiver()))
 
-    def _decode(self, topic: str, buf: bytes):
-        mtype = self.types[topic]
-        tick, t, seq, has = decode_header(buf)
-        if not has:
-            return tick, None
+    def _link(self, dst: str) -> "_Link":
+        link = self.links.get(dst)
+        if link is None:
+            pub = publisher(self.session, link_key(self.run_id, self.process, dst))
+            self._declared.append(pub)
+            link = self.links[dst] = _Link(pub)
+        return link
+
+    def _deliver_batch(self, buf: bytes, key: Any) -> None:
+        """Hand a link's frames to the executor (the caller holds the lock)."""
+        names, types, deliver = self._names, self.types, self.ex.deliver
+        topic = None
         try:
-            return tick, Sample(t, seq, mtype.from_bytes(buf[25:]))
-        except ValueError as exc:
-            raise DecodeError(str(exc)) from None
+            for tid, tick, t, seq, data in frames(buf):
+                topic = names.get(tid)
+                if topic is None:
+                    raise DecodeError(f"unknown topic id {tid}")
+                if data is None:
+                    deliver(topic, tick, None)
+                else:
+                    deliver(topic, tick, Sample(t, seq, types[topic].from_bytes(data)))
+        except (DecodeError, ValueError) as exc:
+            src = str(key).split("/")[-2] if key is not None else "?"
+            on = f"on topic {topic!r}" if topic is not None else "in a batch"
+            raise DecodeError(f"{on} from process {src!r}: {exc}") from None
 
     def _loop(self) -> None:
         """queue dispatch: callbacks only enqueue; this thread steps and publishes."""
@@ -180,17 +205,15 @@ class Worker:
             item = q.get()
             if item is None:
                 return
-            topic = None
             try:
                 with self.lock:
                     while True:
-                        topic, buf = item
-                        if topic is None:
+                        key, buf = item
+                        if key is None:
                             (h,) = _Q.unpack(buf)
                             self.horizon = max(self.horizon, h)
                         else:
-                            tick, smp = self._decode(topic, buf)
-                            self.ex.deliver(topic, tick, smp)
+                            self._deliver_batch(buf, key)
                         try:
                             item = q.get_nowait()
                         except _queue.Empty:
@@ -200,40 +223,29 @@ class Worker:
                             break
                     self._advance()
             except DecodeError as exc:
-                self.fail(None, f"cannot decode a sample on topic {topic!r}: {exc}")
+                self.fail(None, f"cannot decode a sample {exc}")
             except BaseException as exc:
                 self._fail_exc(exc)
 
-    def _receiver(self, topic: str):
-        mtype = self.types[topic]
-        deliver = self.ex.deliver
+    def _receiver(self):
         if DISPATCH == "queue":
             put = self.q.put
 
             def enqueue(zs) -> None:
-                put((topic, zs.payload.to_bytes()))
+                put((zs.key_expr, zs.payload.to_bytes()))
             return enqueue
 
-        def on_sample(zs) -> None:
+        def on_batch(zs) -> None:
             try:
                 buf = zs.payload.to_bytes()
-                tick, t, seq, has = decode_header(buf)
-                if has:
-                    try:
-                        msg = mtype.from_bytes(buf[25:])
-                    except ValueError as exc:
-                        raise DecodeError(str(exc)) from None
-                    s = Sample(t, seq, msg)
-                else:
-                    s = None
                 with self.lock:
-                    deliver(topic, tick, s)
+                    self._deliver_batch(buf, zs.key_expr)
                     self._advance()
             except DecodeError as exc:
-                self.fail(None, f"cannot decode a sample on topic {topic!r}: {exc}")
+                self.fail(None, f"cannot decode a sample {exc}")
             except BaseException as exc:  # zenoh would swallow it
                 self._fail_exc(exc)
-        return on_sample
+        return on_batch
 
     def _on_horizon(self, zs) -> None:
         if DISPATCH == "queue":
@@ -308,6 +320,9 @@ class Worker:
         except StepError as exc:
             self.fail(exc.component, str(exc), tick=exc.tick)
             return
+        finally:
+            for flush in self._flush:    # what this pass published for each peer: one put a link
+                flush()
         p = self.ex.progress
         if p >= self.reported + self.report_every or (p == self.n_ticks - 1 and p > self.reported):
             self.reported = p
@@ -538,16 +553,37 @@ class _Seen:
         return sorted(n for p, n in self.everyone - self.seen)
 
 
-def _sender(pub, topic: str):
-    put = pub.put
+class _Link:
+    """The frames this process has published for one peer since the last flush."""
+
+    __slots__ = ("put", "buf")
+
+    def __init__(self, pub: Any):
+        self.put = pub.put
+        self.buf = bytearray()
+
+    def add(self, frame: bytes) -> None:
+        if len(self.buf) + len(frame) > MAX_PAYLOAD:
+            self.flush()
+        self.buf += frame
+
+    def flush(self) -> None:
+        if self.buf:
+            self.put(bytes(self.buf))
+            self.buf.clear()
+
+
+def _sender(links: list[_Link], tid: int, topic: str):
+    adds = [link.add for link in links]
 
     def send(tick: int, sample: Sample | None) -> None:
-        payload = encode(tick, sample)
-        if len(payload) > MAX_PAYLOAD:   # zenoh would lose it and break the link: say so instead
-            raise PublishError(f"{topic}: a sample of {len(payload)} bytes cannot cross to another process "
-                               f"(at most {MAX_PAYLOAD}: zenoh's low-latency transport does not fragment); "
-                               "place its consumers in the same process, or send less")
-        put(payload)
+        frame = encode_frame(tid, tick, sample)
+        if len(frame) > MAX_PAYLOAD:   # zenoh would lose it and break the link: say so instead
+            raise PublishError(f"{topic}: a sample of {len(frame) - FRAME.size} bytes cannot cross to another "
+                               f"process (at most {MAX_PAYLOAD - FRAME.size}: zenoh's low-latency transport "
+                               "does not fragment); place its consumers in the same process, or send less")
+        for add in adds:
+            add(frame)
     return send
 
 

@@ -200,9 +200,11 @@ def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path
         th.start()
         s = open_session(mode="client", connect=[f"tcp/127.0.0.1:{port}"])
         try:
-            pub = s.declare_publisher("dataflow/garbled/setpoint/r")
+            from dataflow.transport import FRAME, topic_ids
+            pub = s.declare_publisher("dataflow/garbled/_link/setpoint/controller")
+            garbage = FRAME.pack(topic_ids(g.topics)["setpoint/r"], 7, 0, 0, 0, 1) + b"garbage"
             for _ in range(600):                 # bounded: until the run has stopped (about 60 s at most)
-                pub.put(b"\x00garbage")
+                pub.put(garbage)
                 th.join(0.1)
                 if not th.is_alive():
                     break
@@ -211,7 +213,7 @@ def test_a_sample_that_cannot_be_decoded_stops_the_run_naming_the_topic(tmp_path
         th.join(30)
         r = res["r"]
         assert r.status == "failed"
-        assert "cannot decode a sample on topic 'setpoint/r'" in r.error
+        assert "cannot decode a sample on topic 'setpoint/r' from process 'setpoint'" in r.error
         # the garbage may come before the recorder is set up (then there is no log, and the
         # result says so), or later: then the log is finished and readable
         assert (tmp_path / "d.mcap").exists() == (r.log is not None) and not r.log_note
