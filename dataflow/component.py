@@ -124,6 +124,9 @@ class Component:
     Params: ClassVar[type] = NoParams
     #: params a graph's ``events:`` section may change during a run (see :meth:`on_params`)
     tunable: ClassVar[frozenset[str]] = frozenset()
+    #: True for a component that exists only for others to read (a viewer's pose): the runtime
+    #: leaves it out of a run in which nothing reads any of its outputs (``--no-record``, no viewer)
+    skip_when_unread: ClassVar[bool] = False
     inputs_spec: ClassVar[dict[str, Input]] = {}
     outputs_spec: ClassVar[dict[str, Output]] = {}
 

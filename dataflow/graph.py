@@ -175,6 +175,25 @@ class Graph:
                                    text=yaml.safe_dump(data, sort_keys=False),
                                    components={n: c for n, c in self.components.items() if n != RECORDER})
 
+    def without_unread(self) -> "Graph":
+        """The graph without its components marked ``skip_when_unread`` whose outputs no component
+        reads (repeated: one left out may leave another unread).  A graph on several hosts is
+        kept whole: each host reads its own copy of the file."""
+        comps = dict(self.components)
+        while not self.hosts:
+            read = {e.src for c in comps.values() for e in c.inputs}
+            unread = [n for n, c in comps.items()
+                      if getattr(c.cls, "skip_when_unread", False) and c.outputs and n not in read]
+            if not unread:
+                break
+            for n in unread:
+                del comps[n]
+        if len(comps) == len(self.components):
+            return self
+        data = dict(self.data)
+        data["components"] = {n: v for n, v in (data.get("components") or {}).items() if n in comps}
+        return dataclasses.replace(self, components=comps, data=data, text=yaml.safe_dump(data, sort_keys=False))
+
     def with_tap(self, name: str, params: Any, in_process: str | None = None) -> "Graph":
         """The same graph with a tap beside its recorder: the live view (``viewer``, ``--live``,
         :mod:`dataflow.live`) or the ROS 2 bridge (``ros2``, ``--ros2``, :mod:`dataflow.ros2_live`),

@@ -55,6 +55,7 @@ class SingleRun:
         self.run_id = run_id or new_run_id()
         if record_path is None:
             graph = graph.without_recorder()
+        graph = graph.without_unread()
         self.graph, self.record_path = graph, record_path
         clk = self.clk = graph.clock
         info = recorder_info(graph, self.run_id, clk.mode, argv)

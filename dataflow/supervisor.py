@@ -66,6 +66,7 @@ def run_multi(graph: Graph, *, record_path: pathlib.Path | None = None, run_id: 
                           tick_timeout=tick_timeout)
     elif record_path is None:   # hosts of one run must see the same graph
         graph = graph.without_recorder()
+    graph = graph.without_unread()
     run = MultiRun(graph, record_path=record_path, run_id=run_id, progress=progress, argv=argv,
                    start_timeout=start_timeout, python=python, host=host, listen=listen, connect=connect,
                    tick_timeout=tick_timeout)

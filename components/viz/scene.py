@@ -20,7 +20,10 @@ __all__ = ["Scene"]
 
 
 class Scene(Component):
-    """Publishes ``pose``: the newest ``state`` as a stamped pose (nothing until one arrives)."""
+    """Publishes ``pose``: the newest ``state`` as a stamped pose (nothing until one arrives).
+    Left out of a run in which nothing reads it (``--no-record`` without a viewer)."""
+
+    skip_when_unread = True
 
     @dataclass(frozen=True)
     class Params:

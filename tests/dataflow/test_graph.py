@@ -200,3 +200,18 @@ def test_settable_keys_come_from_the_params_even_of_a_graph_that_does_not_valida
     keys = settable_keys(p)
     assert [k for k in keys if not k.startswith("clock.")] == ["src.scale", "src.lag", "src.every", "gain.k"]
     assert "clock.duration" in keys and "clock.period" in keys
+
+
+def test_a_component_only_for_readers_is_left_out_when_nothing_reads_it():
+    """sil.yaml's scene (a viewer's pose) runs when the recorder or a viewer reads it, not with
+    --no-record alone; the graph's text (what a worker parses) leaves it out too."""
+    import pathlib
+    from dataflow.graph import tap_params
+    g = load_graph(pathlib.Path(__file__).resolve().parents[2] / "graphs" / "sil.yaml")
+    assert "scene" in g.without_unread().components                     # the recorder reads it
+    bare = g.without_recorder().without_unread()
+    assert "scene" not in bare.components
+    assert "scene" not in parse_graph(bare.text, file="x", base_dir=bare.base_dir).components
+    assert set(bare.components) == set(g.components) - {"scene", "recorder"}
+    viewed = g.without_recorder().with_tap("viewer", tap_params("viewer", {})).without_unread()
+    assert "scene" in viewed.components
