@@ -122,6 +122,7 @@ class Node:
         self.steps = 0
         self.failed = False       # a node that raised never steps again (the run is ending)
         self.rebases: list[tuple[int, int]] = []   # (from tick, start_ns): a seek changes the time base
+        self.flush_remote: list[Callable[[], None]] = []   # send what publish() batched (a worker's links)
 
     @property
     def done(self) -> bool:
@@ -198,6 +199,8 @@ class Node:
         except StepError:
             self.failed = True
             raise
+        for flush in self.flush_remote:   # this step's samples for each other process: one put each
+            flush()
         self.next_tick = k + self.period
 
     def _apply_event(self, k: int, now: int, changes: tuple) -> None:
