@@ -27,7 +27,7 @@ import threading
 from typing import Any
 
 __all__ = ["link_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
-           "wait_peers", "FRAME", "MAX_PAYLOAD", "encode_frame", "frames", "topic_ids", "DecodeError"]
+           "wait_peers", "FRAME", "MAX_PAYLOAD", "encode_frame", "topic_ids", "DecodeError"]
 
 FRAME = struct.Struct("<HIqqqB")     # topic id, message length, tick, t, seq, flag
 #: [bytes] the largest payload one zenoh put may carry: the low-latency transport does not fragment
@@ -67,25 +67,6 @@ def encode_frame(tid: int, tick: int, sample: Any) -> bytes:
         return FRAME.pack(tid, 0, tick, 0, 0, _MARK)
     raw = sample.value._raw
     return FRAME.pack(tid, len(raw), tick, sample.t, sample.seq, _DATA) + raw
-
-
-def frames(buf: bytes):
-    """The frames of a link's payload: (topic id, tick, t, seq, message bytes or None)."""
-    at, end, size, unpack = 0, len(buf), FRAME.size, FRAME.unpack_from
-    while at < end:
-        if end - at < size:
-            raise DecodeError(f"{end - at} bytes left is shorter than the {size}-byte frame header")
-        tid, n, tick, t, seq, flag = unpack(buf, at)
-        at += size
-        if flag == _DATA:
-            if at + n > end:
-                raise DecodeError(f"a frame of {n} bytes overruns its batch by {at + n - end}")
-            yield tid, tick, t, seq, buf[at:at + n]
-            at += n
-        elif flag == _MARK:
-            yield tid, tick, 0, 0, None
-        else:
-            raise DecodeError(f"bad sample flag {flag}")
 
 
 def free_port(host: str = "127.0.0.1") -> int:

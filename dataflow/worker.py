@@ -37,7 +37,7 @@ from .graph import RECORDER, parse_graph, tap_params
 from .runtime import (RunError, build_nodes, close_recorder, component_notes, start_components,
                       teardown_components)
 from .sample import Sample
-from .transport import (FRAME, MAX_PAYLOAD, DecodeError, ctl_key, encode_frame, frames, link_key, live_key,
+from .transport import (FRAME, MAX_PAYLOAD, DecodeError, ctl_key, encode_frame, link_key, live_key,
                         open_listening, open_session, poll_tokens, publisher, ready_key, topic_ids, wait_peers)
 
 _Q = struct.Struct("<q")
@@ -183,23 +183,28 @@ class Worker:
             link = self.links[dst] = _Link(pub)
         return link
 
-    def _deliver_batch(self, buf: bytes, key: Any) -> None:
-        """Hand a link's frames to the executor (the caller holds the lock)."""
-        names, types, deliver = self._names, self.types, self.ex.deliver
-        topic = None
+    def _deliver_batch(self, buf: bytes, zs: Any) -> None:
+        """Hand a link's frames to the executor (the caller holds the lock): the hot path of
+        every hop, so :func:`transport.frames` is inlined here."""
+        names, types, deliver, unpack, size = self._names, self.types, self.ex.deliver, FRAME.unpack_from, FRAME.size
+        at, end, topic = 0, len(buf), None
         try:
-            for tid, tick, t, seq, data in frames(buf):
-                topic = names.get(tid)
-                if topic is None:
-                    raise DecodeError(f"unknown topic id {tid}")
-                if data is None:
-                    deliver(topic, tick, None)
+            while at < end:
+                tid, n, tick, t, seq, flag = unpack(buf, at)
+                at += size
+                topic = names[tid]
+                if flag:
+                    if flag != 1 or at + n > end:
+                        raise DecodeError(f"bad frame (flag {flag}, {n} bytes of {end - at} left)")
+                    deliver(topic, tick, Sample(t, seq, types[topic].from_bytes(buf[at:at + n])))
+                    at += n
                 else:
-                    deliver(topic, tick, Sample(t, seq, types[topic].from_bytes(data)))
-        except (DecodeError, ValueError) as exc:
-            src = str(key).split("/")[-2] if key is not None else "?"
+                    deliver(topic, tick, None)
+        except (DecodeError, ValueError, KeyError, struct.error) as exc:
+            src = str(zs.key_expr).split("/")[-2] if zs is not None else "?"
             on = f"on topic {topic!r}" if topic is not None else "in a batch"
-            raise DecodeError(f"{on} from process {src!r}: {exc}") from None
+            why = f"unknown topic id {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise DecodeError(f"{on} from process {src!r}: {why}") from None
 
     def _loop(self) -> None:
         """queue dispatch: callbacks only enqueue; this thread steps and publishes."""
@@ -236,14 +241,14 @@ class Worker:
             put = self.q.put
 
             def enqueue(zs) -> None:
-                put((zs.key_expr, zs.payload.to_bytes()))
+                put((zs, zs.payload.to_bytes()))
             return enqueue
 
         def on_batch(zs) -> None:
             try:
                 buf = zs.payload.to_bytes()
                 with self.lock:
-                    self._deliver_batch(buf, zs.key_expr)
+                    self._deliver_batch(buf, zs)
                     self._advance()
             except DecodeError as exc:
                 self.fail(None, f"cannot decode a sample {exc}")
@@ -560,21 +565,25 @@ class _Seen:
 class _Link:
     """The frames this process has published for one peer since the last flush."""
 
-    __slots__ = ("put", "buf")
+    __slots__ = ("put", "frames", "size")
 
     def __init__(self, pub: Any):
         self.put = pub.put
-        self.buf = bytearray()
+        self.frames: list[bytes] = []
+        self.size = 0
 
     def add(self, frame: bytes) -> None:
-        if len(self.buf) + len(frame) > MAX_PAYLOAD:
+        if self.size + len(frame) > MAX_PAYLOAD:
             self.flush()
-        self.buf += frame
+        self.frames.append(frame)
+        self.size += len(frame)
 
     def flush(self) -> None:
-        if self.buf:
-            self.put(bytes(self.buf))
-            self.buf.clear()
+        f = self.frames
+        if f:
+            self.put(f[0] if len(f) == 1 else b"".join(f))
+            f.clear()
+            self.size = 0
 
 
 def _sender(links: list[_Link], tid: int, topic: str):
