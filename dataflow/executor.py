@@ -122,7 +122,6 @@ class Node:
         self.steps = 0
         self.failed = False       # a node that raised never steps again (the run is ending)
         self.rebases: list[tuple[int, int]] = []   # (from tick, start_ns): a seek changes the time base
-        self.flush_remote: list[Callable[[], None]] = []   # send what publish() batched (a worker's links)
 
     @property
     def done(self) -> bool:
@@ -199,8 +198,6 @@ class Node:
         except StepError:
             self.failed = True
             raise
-        for flush in self.flush_remote:   # this step's samples for each other process: one put each
-            flush()
         self.next_tick = k + self.period
 
     def _apply_event(self, k: int, now: int, changes: tuple) -> None:
@@ -292,6 +289,7 @@ class Executor:
         self.current: Node | None = None   # the node inside a step (or setup/reset/teardown) now
         self.phase = "step"                # what ``current`` is doing
         self.stop = False                  # set from another thread: run no further step
+        self.flush: list[Callable[[], None]] = []   # after each sweep: send what it batched (a worker's links)
         self.by_topic: dict[str, list[InBuffer]] = {}
         for n in nodes:
             for b in n.inputs:
@@ -339,6 +337,8 @@ class Executor:
                         ran += 1
                 if ran == before:
                     break
+                for flush in self.flush:   # what this sweep (a tick of each ready node) sent each
+                    flush()                # other process: one put a process
         finally:
             self.current = None
         return ran

@@ -7,9 +7,9 @@ clients of a host's router) ``dataflow/<run-id>/_ready/<process>`` for livelines
 keeps runs apart.
 
 A link's payload is a batch of frames, each a 31-byte header (topic id, message length, tick, t,
-seq, flag) followed by the message's bytes: the samples one step of a component published for
-that peer, in the order they were published, so one put and one callback carry what a step sends
-instead of one per sample.  A flag of 0 is the "nothing this
+seq, flag) followed by the message's bytes: the samples one sweep of the executor (a tick of
+each ready component) published for that peer, in the order they were published, so one put and
+one callback carry them instead of one per sample.  A flag of 0 is the "nothing this
 tick" marker, which carries no message.  The topic id is the topic's index in the sorted list of
 the graph's topics (:func:`topic_ids`), which every process computes from the same graph.
 Publishers are reliable with congestion control BLOCK (lossless) and ``express`` (no batching

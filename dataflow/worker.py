@@ -9,8 +9,9 @@ graph, a failure at once, and how its teardown went.  SIGUSR1 dumps its threads'
 
 Threads: the *body* thread opens the session and sets the components up; steps run inside zenoh's
 callbacks (a sample or a horizon update arrives, the ready steps run at once and publish, so a
-hop costs one delivery and no thread hand-off; what a step sends another process goes in one put
-on the link to it, and arrives in one callback); the *main* thread watches: it ends the worker on
+hop costs one delivery and no thread hand-off; what a sweep of the executor (a tick of each ready
+component) sends another process goes in one put on the link to it, and arrives in one
+callback); the *main* thread watches: it ends the worker on
 a stop, a failure, SIGTERM or a lost supervisor, names a call that does not return (the tick
 timeout), and tears the components down.  The recorder closes the log last, with the summary the
 supervisor sends once every process has torn down (so teardown errors are in the log).
@@ -152,9 +153,9 @@ class Worker:
         self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
 
     def _declare_data(self) -> None:
-        """A link to each process that reads an output of this one (one publisher; what a step
-        publishes for it sent in one put when the step is done), and one subscriber for the links
-        of the others to this one."""
+        """A link to each process that reads an output of this one (one publisher; what a sweep of
+        the executor publishes for it sent in one put when the sweep is done), and one subscriber
+        for the links of the others to this one."""
         ids = topic_ids(self.types)
         self._names = {i: t for t, i in ids.items()}
         readers: dict[str, set] = {}
@@ -162,15 +163,11 @@ class Worker:
             for e in c.inputs:
                 readers.setdefault(e.topic, set()).add(c.process)
         for n in self.nodes:
-            mine: dict[str, _Link] = {}
             for out in n.out_list:
                 dsts = sorted(readers.get(out.topic, set()) - {self.process})
                 if dsts:
-                    links = [self._link(d) for d in dsts]
-                    out.remote = _sender(links, ids[out.topic], out.topic)
-                    mine.update(zip(dsts, links))
-            n.flush_remote = [link.flush for _, link in sorted(mine.items())]   # after each of its steps
-        self._flush = [link.flush for link in self.links.values()]
+                    out.remote = _sender([self._link(d) for d in dsts], ids[out.topic], out.topic)
+        self._flush = self.ex.flush = [link.flush for link in self.links.values()]   # after each sweep
         if self.ex.remote_topics():
             self._declared.append(self.session.declare_subscriber(link_key(self.run_id, "*", self.process),
                                                                   self._receiver()))
@@ -329,7 +326,7 @@ class Worker:
         except StepError as exc:
             self.fail(exc.component, str(exc), tick=exc.tick)
             return
-        finally:   # (each step flushes its own; a step that failed half-way may leave some)
+        finally:   # (each sweep flushes; one cut short by a failure may leave some)
             for flush in self._flush:
                 flush()
         p = self.ex.progress
