@@ -168,8 +168,11 @@ class Worker:
                 if dsts:
                     out.remote = _sender([self._link(d) for d in dsts], ids[out.topic], out.topic)
         self._flush = self.ex.flush = [link.flush for link in self.links.values()]   # after each sweep
-        if self.ex.remote_topics():
-            self._declared.append(self.session.declare_subscriber(link_key(self.run_id, "*", self.process),
+        remote = set(self.ex.remote_topics())
+        for src in sorted({c.process for c in self.graph.components.values()
+                           if any(f"{c.name}/{p}" in remote for p in c.outputs)}):
+            # one subscriber a sending process, on its exact key (no wildcard to match per sample)
+            self._declared.append(self.session.declare_subscriber(link_key(self.run_id, src, self.process),
                                                                   self._receiver()))
 
     def _link(self, dst: str) -> "_Link":
