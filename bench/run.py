@@ -6,6 +6,7 @@
     python bench/run.py --baseline HEAD --quick      # A/A: how far apart identical code lands here
     python bench/run.py                              # the working tree alone (3 repeats)
     python bench/run.py --only campaign              # campaign throughput and efficiency (bench/campaign.py)
+    python bench/run.py --only loop_multi,peers      # the loop against socketpair, dora-rs, ezmsg (bench/peers.py)
 
 With --baseline, REV is checked out into a temporary git worktree (removed at the end, on
 Ctrl-C or failure too).  Every measurement of bench/measures.py then runs for both trees,
@@ -44,8 +45,10 @@ sys.path.insert(0, str(BENCH))
 
 import measures as M  # noqa: E402  (bench/measures.py: no dataflow imports)
 import campaign as C  # noqa: E402  (bench/campaign.py: the campaign's throughput, the same way)
+import peers as P  # noqa: E402  (bench/peers.py: the same loop in other frameworks, no dataflow either)
 
-MEASURES = M.MEASURES + (M.Measure("campaign", C.measure, tuple(C.KEYS)),)
+MEASURES = M.MEASURES + (M.Measure("campaign", C.measure, tuple(C.KEYS)),) + P.MEASURES
+GROUPS = dict([P.GROUP])   # an --only name for several measurements
 
 KEYS = {   # key -> (unit, "higher" or "lower" is better, what)
     "sil_realtime_factor_single": ("x", "higher", "graphs/sil.yaml, --single-process, recording every topic"),
@@ -75,6 +78,7 @@ KEYS = {   # key -> (unit, "higher" or "lower" is better, what)
     "sil_realtime_factor_live": ("x", "higher", "sil_single with --live and one Foxglove client (tests/live)"),
     "live_overhead": ("x", "higher", "sil_realtime_factor_live / a run without --live, back to back; target >= 0.9"),
     **{k: (unit, "lower" if unit == "s" else "higher", what) for k, (unit, what) in C.KEYS.items()},
+    **P.KEYS,
 }
 PREFIXES = {"step_us.": ("us", "lower", "step() alone, median over the run (bench/probe_steps.py)"),
             "tick_us.": ("us", "lower", "Node.run_tick: step + the runtime's input/publish work")}
@@ -149,7 +153,9 @@ def wanted(keys: tuple[str, ...], only: list[str]) -> bool:
 
 
 def chosen(only: list[str]) -> list[M.Measure]:
-    return [m for m in MEASURES if m.name in only or wanted(m.keys, only)]
+    only = only + [k for o in only if o in P.RATIOS for k in P.RATIOS[o][:2]]   # a ratio: both its keys
+    return [m for m in MEASURES if m.name in only or wanted(m.keys, only)
+            or any(m.name in GROUPS.get(o, ()) for o in only)]
 
 
 @dataclasses.dataclass
@@ -189,6 +195,8 @@ def run_interleaved(trees: list[M.Tree], measures: list[M.Measure], plan: M.Plan
                     continue
                 print(f"  repeat {r + 1}/{repeats} {t.label}: {m.name} {time.perf_counter() - t0:.1f} s",
                       file=sys.stderr)
+        for per in got.values():   # loop_multi over each peer: the same repeat's values
+            per.update(P.ratios(per))
         res.add_repeat(got)
         note = check_logs(shared, r)
         if note is not None:
@@ -351,7 +359,7 @@ def parse_args(argv):
     if args.repeats is not None and args.repeats < 1:
         ap.error(f"--repeats: must be at least 1, got {args.repeats}")
     args.only = [o.strip() for o in args.only.split(",") if o.strip()]
-    names = {m.name for m in MEASURES} | set(KEYS) | {p.rstrip(".") for p in PREFIXES}
+    names = {m.name for m in MEASURES} | set(KEYS) | set(GROUPS) | {p.rstrip(".") for p in PREFIXES}
     bad = [o for o in args.only if o not in names and not any(o.startswith(p) for p in PREFIXES)]
     if bad:
         ap.error(f"--only: unknown key {bad[0]!r} (keys: {', '.join(sorted(names))})")
