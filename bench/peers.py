@@ -19,7 +19,8 @@ the same arithmetic (bench/peers/loop_math.py):
   through a GraphServer of its own on a free loopback port: bench/peers/ezmsg_loop.py; needs
   ``pip install ezmsg==3.9.0``.
 
-A peer that is not installed is skipped with a one-line note.  dora and ezmsg run under
+A peer that is not installed is skipped with a one-line note (``pip install '.[peers]'``
+installs both, pinned; they added only new packages to the project's interpreter here).  dora and ezmsg run under
 ``$DATAFLOW_BENCH_PEER_PYTHON`` when set (a venv of their own, when they would conflict with the
 project's packages), else under this interpreter; the dora CLI is the one beside that
 interpreter, else the one on PATH.
