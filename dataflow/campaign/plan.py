@@ -27,12 +27,14 @@ own seed, and scores every run with the metrics of the graph's report::
         edit: {components.controller.type: "components.control.controllers:PIDController"}
         set: [*noisy, {vehicle.mu: 0.7}]   # set and edit: a mapping or a list of them, applied in
                                            #   order (*noisy: a YAML anchor set on an earlier case)
+        factors: {observer.seed: [0, 1, 2]}   # grid axes crossed with this case alone (after the
+                                           #   campaign's factors; not one of theirs)
 
 A top-level key ``x-NAME`` is ignored: the place for YAML anchors (``x-noise: {ins: &ins {...}}``)
 that cases share (``set: [*ins, {vehicle.mu: 0.7}]``).
 
 Cases are numbered in a fixed order (explicit cases, then graphs, then the grid in the file's
-order of factors, then samples), so a case's id, overrides and seed never depend on how many
+order of factors, a case's own factors last, then samples), so a case's id, overrides and seed never depend on how many
 workers run them or where.  Random factors are drawn from a generator seeded by the campaign
 seed and the case index alone.  With ``seeds: graph`` every case runs with the seed its graph
 file gives (``seed:``, default 0; a case's own ``set: {seed: N}`` wins), the seed ``dataflow run``
@@ -61,7 +63,7 @@ __all__ = ["Campaign", "Case", "Criterion", "load_campaign", "parse_campaign", "
 
 _KEYS = {"name", "description", "graph", "graphs", "duration", "factors", "samples", "seed", "seeds",
          "criteria", "keep_logs", "cases", "metrics", "summary", "processes"}
-_CASE_KEYS = {"name", "graph", "set", "edit", "tags"}
+_CASE_KEYS = {"name", "graph", "set", "edit", "tags", "factors"}
 _TESTS = ("below", "above", "at_most", "at_least", "equals")
 _DISTS = ("uniform", "choice", "normal", "loguniform")
 
@@ -115,7 +117,7 @@ class Campaign:
     seed: int
     criteria: tuple[Criterion, ...]
     keep_logs: str
-    explicit: tuple[dict, ...]      # explicit cases: {name, graph, sets, edits, tags}
+    explicit: tuple[dict, ...]      # explicit cases: {name, graph, sets, edits, tags, grid}
     metrics: str | None             # module:function (log path -> dict); default: the report's
     summary: str | None             # module:function (rows -> markdown) for extra tables
     processes: str                  # single | multi
@@ -124,19 +126,28 @@ class Campaign:
 
     @property
     def factor_names(self) -> list[str]:
-        return list(self.grid) + list(self.draws)
+        own = [k for c in self.explicit for k in c.get("grid", {})]
+        return list(self.grid) + list(dict.fromkeys(own)) + list(self.draws)
+
+    def axis(self, factor: str) -> list | None:
+        """A grid factor's values: the campaign's, or those of the explicit cases that have it as
+        their own (in the file's order, each once); None for a drawn factor."""
+        if factor in self.grid:
+            return list(self.grid[factor])
+        vals = [v for c in self.explicit for v in c.get("grid", {}).get(factor, [])]
+        return [v for n, v in enumerate(vals) if v not in vals[:n]] if vals else None
 
     def cases(self) -> list[Case]:
         """Every case, numbered in a fixed order (see the module docstring)."""
-        bases = ([(c["name"], c["graph"], c["sets"], c["tags"], c["edits"]) for c in self.explicit]
-                 or [("", g, (), {}, ()) for g in self.graphs])
-        points = list(itertools.product(*self.grid.values())) if self.grid else [()]
+        bases = ([(c["name"], c["graph"], c["sets"], c["tags"], c["edits"], {**self.grid, **c.get("grid", {})})
+                  for c in self.explicit]
+                 or [("", g, (), {}, (), self.grid) for g in self.graphs])
         out = []
-        for name, graph, sets, tags, edits in bases:
-            for point in points:
+        for name, graph, sets, tags, edits, grid in bases:
+            for point in (itertools.product(*grid.values()) if grid else [()]):
                 for _ in range(self.samples):
                     i = len(out)
-                    factors = dict(zip(self.grid, point))
+                    factors = dict(zip(grid, point))
                     factors.update(self._draw(i))
                     items = tuple(sets) + tuple(f"{k}={_yaml_value(self.levels[k][v] if k in self.levels else v)}"
                                                 for k, v in factors.items())
@@ -306,6 +317,11 @@ def parse_campaign(text: str, *, file: str = "<campaign>", base_dir: pathlib.Pat
             raise err(("duration",), str(exc)) from None
         duration = str(duration)
     grid, draws, levels = _factors(data.get("factors") or {}, err)
+    for i, c in enumerate(explicit):
+        for k in c["grid"]:
+            if k in grid or k in draws:
+                raise err(("cases", i, "factors", k), "already a factor of the campaign: a case's own "
+                          "factors add axes to its cases alone")
     samples = _int(data.get("samples", 1), ("samples",), err, low=1)
     seed = _int(data.get("seed", 0), ("seed",), err, low=0)
     criteria = _criteria(data.get("criteria") or {}, err)
@@ -375,7 +391,20 @@ def _case(i: int, c: Any, base: pathlib.Path, err: _Err) -> dict:
         raise err(path + ("tags",), "expected a mapping of plain values")
     return {"name": name, "graph": _graph_path(c.get("graph"), path + ("graph",), base, err),
             "sets": tuple(f"{k}={_yaml_value(v)}" for k, v in sets.items()), "edits": tuple(edits.items()),
-            "tags": tags}
+            "tags": tags, "grid": _case_grid(c.get("factors"), path + ("factors",), err)}
+
+
+def _case_grid(raw: Any, path: tuple, err: _Err) -> dict:
+    """An explicit case's own factors: grid axes (KEY: [values]) crossed with this case alone."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise err(path, "expected a mapping KEY: [values] (grid axes crossed with this case alone)")
+    grid, draws, _ = _factors(raw, err, path)
+    if draws:
+        raise err(path + (next(iter(draws)),), "a case's own factors are grid axes (KEY: [values]); "
+                  "drawn factors go in the campaign's factors:")
+    return grid
 
 
 def _mappings(v: Any, path: tuple, err: _Err, what: str) -> dict:
@@ -393,12 +422,12 @@ def _mappings(v: Any, path: tuple, err: _Err, what: str) -> dict:
     return out
 
 
-def _factors(raw: Any, err: _Err) -> tuple[dict, dict, dict]:
+def _factors(raw: Any, err: _Err, where: tuple = ("factors",)) -> tuple[dict, dict, dict]:
     if not isinstance(raw, dict):
-        raise err(("factors",), "expected a mapping KEY: [values] or KEY: {uniform: [lo, hi]}")
+        raise err(where, "expected a mapping KEY: [values] or KEY: {uniform: [lo, hi]}")
     grid, draws, levels = {}, {}, {}
     for k, v in raw.items():
-        path = ("factors", k)
+        path = where + (k,)
         if not isinstance(k, str) or ("." not in k and k != "seed"):
             raise err(path, "a factor is a key --set takes: COMPONENT.PARAM (or clock.KEY)")
         if isinstance(v, list):
@@ -485,12 +514,15 @@ def _check_levels(camp: Campaign, err: _Err) -> None:
         named = camp.levels.get(k, {})   # a named choice: the run gets the value, not the name
         levels[k] = [(("factors", k, dist, i), named[v] if named else v) for i, v in enumerate(ends)]
     seen = set()
-    for case in _firsts(camp):
+    for n, case in enumerate(_firsts(camp)):      # with explicit cases: one a case, in order
         if case.graph in seen and not camp.explicit:
             continue
         seen.add(case.graph)
         tail = [f"clock.duration={case.duration}"] if case.duration else []
-        for k, vals in levels.items():
+        own = camp.explicit[n]["grid"] if camp.explicit else {}
+        mine = {**levels, **{k: [(("cases", n, "factors", k, i), v) for i, v in enumerate(vs) if i > 0]
+                             for k, vs in own.items()}}
+        for k, vals in mine.items():
             for path, v in vals:
                 item = f"{k}={_yaml_value(v)}"
                 sets = [item if s.partition("=")[0] == k else s for s in case.sets] + tail
@@ -504,7 +536,9 @@ def _check_levels(camp: Campaign, err: _Err) -> None:
 def _firsts(camp: Campaign) -> list[Case]:
     """One case a base (explicit case or graph), with each factor at its first value (draws:
     their first draw)."""
-    one = dataclasses.replace(camp, samples=1, grid={k: v[:1] for k, v in camp.grid.items()})
+    one = dataclasses.replace(camp, samples=1, grid={k: v[:1] for k, v in camp.grid.items()},
+                              explicit=tuple({**c, "grid": {k: v[:1] for k, v in c["grid"].items()}}
+                                             for c in camp.explicit))
     return one.cases()
 
 
@@ -517,6 +551,8 @@ def _where(exc: GraphError, camp: Campaign, explicit: int | None = None) -> tupl
         return ("factors", key)
     if key == "clock.duration":
         return ("duration",)
+    if explicit is not None and key in camp.explicit[explicit]["grid"]:
+        return ("cases", explicit, "factors", key)
     for i, c in enumerate(camp.explicit):
         if any(s.partition("=")[0] == key for s in c["sets"]):
             return ("cases", i, "set", key)

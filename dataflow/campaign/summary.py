@@ -52,8 +52,9 @@ def _rate(rows: list[dict]) -> str:
 def _levels(campaign: Campaign, rows: list[dict], factor: str) -> list[tuple[str, list[dict]]]:
     """Rows per level of a grid factor or a choice (in the file's order), or per quartile of a
     drawn number."""
-    if factor in campaign.grid:
-        return [(str(v), [r for r in rows if r.get(factor) == v]) for v in campaign.grid[factor]]
+    axis = campaign.axis(factor)
+    if axis is not None:
+        return [(str(v), [r for r in rows if r.get(factor) == v]) for v in axis]
     if campaign.draws.get(factor, ("",))[0] == "choice":
         return [(str(v), [r for r in rows if r.get(factor) == v]) for v in campaign.draws[factor][1]]
     vals = sorted(x for x in (_num(r.get(factor)) for r in rows) if x is not None)

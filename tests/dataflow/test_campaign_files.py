@@ -176,3 +176,49 @@ def test_every_shipped_campaign_file_is_valid(path):
     from dataflow.campaign import load_campaign
     camp = load_campaign(path)
     assert camp.cases()
+
+
+def test_a_cases_own_factors_cross_that_case_alone_after_the_campaigns(seeded):
+    # a study whose conditions differ in their axes: seeded conditions over seeds, a noise-free one once
+    camp = parse_campaign("name: x\nfactors: {controller.kp: [1.0, 2.0]}\nx-seeds: {s: &seeds {plant.tau: [0.25, 0.5]}}\n"
+                          "cases:\n  - {name: a, graph: g.yaml, set: {controller.ki: 3.0}, factors: *seeds}\n"
+                          "  - {name: b, graph: plain.yaml}\n", base_dir=seeded)
+    cases = camp.cases()
+    assert [c.id for c in cases] == ["00000-a", "00001-a", "00002-a", "00003-a", "00004-b", "00005-b"]
+    assert [c.sets for c in cases[:2]] == [("controller.ki=3.0", "controller.kp=1.0", "plant.tau=0.25"),
+                                           ("controller.ki=3.0", "controller.kp=1.0", "plant.tau=0.5")]
+    assert [c.factors for c in cases[3:5]] == [{"controller.kp": 2.0, "plant.tau": 0.5}, {"controller.kp": 1.0}]
+    assert camp.factor_names == ["controller.kp", "plant.tau"]
+    assert camp.axis("plant.tau") == [0.25, 0.5] and camp.axis("controller.kp") == [1.0, 2.0]
+
+
+def test_a_bad_case_factor_is_one_line_naming_it(seeded):
+    def fails(text, pattern):
+        with pytest.raises(GraphError, match=pattern):
+            parse_campaign(text, file="c.yaml", base_dir=seeded)
+    head = "name: x\ncases:\n"
+    fails(head + "  - {graph: g.yaml, factors: {plant.tau: [0.25, -1.0]}}\n",
+          r"^c\.yaml:3: cases\[0\]\.factors\.plant\.tau\[1\]: g\.yaml: .*tau must be positive, got -1\.0$")
+    fails(head + "  - {graph: g.yaml, factors: {plant.tau: {uniform: [0.1, 0.2]}}}\n",
+          r"^c\.yaml:3: cases\[0\]\.factors\.plant\.tau: a case's own factors are grid axes .*campaign's factors:$")
+    fails(head + "  - {graph: g.yaml, factors: [0.25]}\n", r"^c\.yaml:3: cases\[0\]\.factors: expected a mapping KEY: \[values\]")
+    fails(head + "  - {graph: g.yaml, factors: {plant.tau: []}}\n",
+          r"^c\.yaml:3: cases\[0\]\.factors\.plant\.tau: a grid axis needs at least one value$")
+    fails("name: x\nfactors: {plant.tau: [0.25]}\n" + head[8:] + "  - {graph: g.yaml, factors: {plant.tau: [0.5]}}\n",
+          r"^c\.yaml:4: cases\[0\]\.factors\.plant\.tau: already a factor of the campaign")
+    fails(head + "  - {graph: g.yaml, factors: {plant.nope: [1.0]}}\n", r"^c\.yaml:3: cases\[0\]\.factors\.plant\.nope: g\.yaml: ")
+
+
+def test_the_summary_tables_a_cases_own_factor_by_its_levels(seeded):
+    from dataflow.campaign.runner import CampaignOutcome
+    from dataflow.campaign.summary import write_summary
+    camp = parse_campaign("name: x\ncases:\n  - {graph: g.yaml, factors: {plant.tau: [0.5, 0.25]}}\n"
+                          "  - {graph: g.yaml, factors: {plant.tau: [0.25, 1.0]}}\n", base_dir=seeded)
+    rows = [{"case": c.id, "index": c.index, "graph": "g.yaml", "passed": True, "error": "", **c.factors}
+            for c in camp.cases()]
+    out = seeded / "out"
+    out.mkdir()
+    write_summary(camp, rows, out, CampaignOutcome(cases=4), figures=False)
+    text = (out / "summary.md").read_text().split("## Pass rate per `plant.tau`")[1]
+    assert [line.split(" | ")[0][2:] for line in text.splitlines() if line.startswith("| ") and "level" not in line] \
+        == ["0.5", "0.25", "1.0"]
