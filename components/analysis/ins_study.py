@@ -1,53 +1,42 @@
-"""The INS-grade sensor study of ``docs/ins-control.md`` (issue 13): every condition of the issue's
-targets, for noise seeds 0..4, with the three controllers on the filtered state.
+"""The tables of ``docs/ins-control.md`` (issue 13's INS-grade sensor study), from the rows of
+``campaigns/ins.yaml`` (level 1) and ``campaigns/ins_level2.yaml`` (level 2)::
 
-    python -m components.analysis.ins_study --out logs/ins [--seeds 0 1 2 3 4] [--only mfc] \
-        [--conditions mu1 hard] [--jobs 2] [--keep-logs]
+    dataflow campaign campaigns/ins.yaml --out logs/ins --workers 2            # 123 runs, ~6 min on 2 cores
+    dataflow campaign campaigns/ins_level2.yaml --out logs/ins-l2 --workers 2  # 10 runs, ~4 min
+    python -m components.analysis.ins_study logs/ins [logs/ins-l2]             # the table(s) again, from OUT/results.jsonl
 
-Each case is ``graphs/sil_ins{,_pid,_flat}.yaml`` (level 2: ``graphs/sil_ins_level2.yaml``) with
-``--set observer.seed=N`` and the condition's overrides, run single-process and scored by
-``components.analysis.report.metrics`` (what ``dataflow report LOG --json`` prints).  Writes
-``OUT/results.json`` (every case) and ``OUT/table.md`` (median and worst over the seeds per
-condition and controller, MFC against the issue's targets), and prints the table.
+The campaigns run every case (``graphs/sil_ins{,_pid,_flat}.yaml``, level 2
+``graphs/sil_ins_level2.yaml``, with the condition's ``--set`` overrides and ``observer.seed`` =
+0..4, single-process) and score each with :func:`components.analysis.report.log_metrics` (what
+``dataflow report LOG --json`` prints, and more); their ``summary:`` hook is :func:`summary` here,
+which lays the rows out as the table (median and worst over the seeds per condition and
+controller, MFC against the issue's targets), into ``OUT/summary.md`` and alone into
+``OUT/tables.md``.  A row's tags say where it goes (``condition``, ``controller``); its
+``observer.seed`` factor names the seed.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import multiprocessing
 import pathlib
 import statistics
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
 
-__all__ = ["CONDITIONS", "GRAPHS", "TARGETS", "cases", "run_case", "table", "main"]
+__all__ = ["CONDITIONS", "TARGETS", "METRICS", "study_rows", "table", "summary", "read_rows", "main"]
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-GRAPHS = {"mfc": "graphs/sil_ins.yaml", "pid": "graphs/sil_ins_pid.yaml", "flat": "graphs/sil_ins_flat.yaml"}
-GRAPH_L2 = "graphs/sil_ins_level2.yaml"
-HARD = ("reference.source=../data/reference_drive_hard.mcap", "vehicle.vx0=30.0", "clock.duration=48s")
-NOISE_FREE = tuple(f"observer.noise.{g}=0.0" for g in ("position", "angle", "speed", "rate", "accel"))
-NOISE_2X = ("observer.noise.position=0.02", "observer.noise.angle=0.002", "observer.noise.speed=0.02",
-            "observer.noise.rate=0.002", "observer.noise.accel=0.1")
-L2_MU05 = ("vehicle.mu=0.5", "reference.mu=0.5", "clock.duration=240s")
-
-#: condition -> (description, --set overrides, seeded, level 2)
-CONDITIONS: dict[str, tuple[str, tuple[str, ...], bool, bool]] = {
-    "mu1": ("mu = 1", (), True, False),
-    "mu0.7": ("mu = 0.7", ("vehicle.mu=0.7",), True, False),
-    "mass1840": ("mass 1840 kg (+15 %)", ("vehicle.vehicle.mass=1840",), True, False),
-    "latency2": ("2-tick observer latency", ("observer.latency=2",), True, False),
-    "bias0.2": ("accelerometer bias 0.2 m/s^2", ("observer.bias.accel=0.2",), True, False),
-    "hard": ("hard drive (0.84 g)", HARD, True, False),
-    "clean": ("noise-free sensors", NOISE_FREE, False, False),
-    "noise2x": ("sensors twice as noisy as the filter assumes", NOISE_2X, True, False),
-    "dropout": ("dropouts: 1 % of ticks start a 10-tick (50 ms) gap", ("observer.dropout=0.01",
-                                                                      "observer.dropout_ticks=10"), True, False),
-    "l2_mu1": ("level 2, mu = 1", (), True, True),
-    "l2_mu0.5": ("level 2, mu = 0.5", L2_MU05, True, True),
+#: condition (a case's ``condition`` tag) -> its row label, in the table's order
+CONDITIONS: dict[str, str] = {
+    "mu1": "mu = 1",
+    "mu0.7": "mu = 0.7",
+    "mass1840": "mass 1840 kg (+15 %)",
+    "latency2": "2-tick observer latency",
+    "bias0.2": "accelerometer bias 0.2 m/s^2",
+    "hard": "hard drive (0.84 g)",
+    "clean": "noise-free sensors",
+    "noise2x": "sensors twice as noisy as the filter assumes",
+    "dropout": "dropouts: 1 % of ticks start a 10-tick (50 ms) gap",
+    "l2_mu1": "level 2, mu = 1",
+    "l2_mu0.5": "level 2, mu = 0.5",
 }
 
 #: condition -> MFC targets (metric -> upper bound) of the issue
@@ -69,43 +58,24 @@ TARGETS: dict[str, dict[str, float]] = {
 METRICS = ("lat_abs_m", "yaw_abs_deg", "vx_abs_kmh", "steer_rate_rms_dps")
 
 
-def cases(conditions, controllers, seeds) -> list[dict]:
+def study_rows(rows: list[dict]) -> list[dict]:
+    """Campaign rows as the table reads them: ``condition`` and ``controller`` (the tags), ``seed``
+    (the observer's: the ``observer.seed`` factor; None for a case run once with the graph's),
+    the metrics, and ``error`` (the run's, if it stopped; "" else)."""
     out = []
-    for cond in conditions:
-        _, sets, seeded, level2 = CONDITIONS[cond]
-        for ctl in (("mfc",) if level2 else controllers):
-            if level2 and "mfc" not in controllers:
-                continue
-            for seed in (seeds if seeded else seeds[:1]):
-                graph = GRAPH_L2 if level2 else GRAPHS[ctl]
-                out.append({"condition": cond, "controller": ctl, "seed": seed, "graph": graph,
-                            "sets": list(sets) + ([f"observer.seed={seed}"] if seeded else [])})
+    for r in rows:
+        row = {"condition": r["tag.condition"], "controller": r["tag.controller"], "seed": r.get("observer.seed"),
+               "error": " ".join(str(r.get("error") or "").split())[:300]}
+        row.update({k: _number(r.get(k)) for k in (*METRICS, "lost_path_at_s", "lost_path_reason", "duration_s")})
+        out.append(row)
     return out
 
 
-def run_case(case: dict, logdir: str, keep: bool) -> dict:
-    """Run one case (recorded to logdir) and return its report metrics (lost runs included; a run
-    that stops with an error, e.g. a roll-over, gets ``error``)."""
-    from dataflow.graph import load_graph
-    from dataflow.single import run_single
-
-    from .report import load_run, metrics
-
-    log = pathlib.Path(logdir) / f"{case['condition']}-{case['controller']}-{case['seed']}.mcap"
-    row = dict(case)
-    t0 = time.perf_counter()
-    try:
-        g = load_graph(str(ROOT / case["graph"]), case["sets"])
-        res = run_single(g, record_path=log, progress=False)
-        row["status"] = res.status
-        m = metrics(load_run(log))
-        row.update({k: m.get(k) for k in (*METRICS, "lost_path_at_s", "lost_path_reason", "duration_s")})
-    except Exception as exc:   # noqa: BLE001 - a run that stops is a result of the study
-        row["error"] = " ".join(str(exc).split())[:300]
-    row["wall_s"] = round(time.perf_counter() - t0, 2)
-    if not keep:
-        log.unlink(missing_ok=True)
-    return row
+def _number(v):
+    """A non-finite float that a JSON round trip made a string ('nan', 'inf') back to a float."""
+    if isinstance(v, str) and v in ("nan", "inf", "-inf"):
+        return float(v)
+    return v
 
 
 def _fmt(x) -> str:
@@ -119,7 +89,8 @@ def _failed(r: dict) -> bool:
 
 
 def table(rows: list[dict]) -> str:
-    """Median / worst over the seeds per (condition, controller); MFC rows against the targets."""
+    """Median / worst over the seeds per (condition, controller); MFC rows against the targets
+    (``rows``: :func:`study_rows`)."""
     head = ("| condition | controller | seeds | e_y m (med / worst) | yaw deg | V_x km/h | "
             "steer rate RMS deg/s | lost / error | MFC target | met |")
     lines = [head, "|" + "---|" * 10]
@@ -133,47 +104,55 @@ def table(rows: list[dict]) -> str:
             v = [r[k] for r in rs if r.get(k) is not None]
             cells.append(f"{_fmt(statistics.median(v))} / {_fmt(max(v))}" if v else "-")
         bad = [r for r in rs if _failed(r)]
-        lost = ", ".join(f"seed {r['seed']}: " + (r.get("error") or f"lost at {r['lost_path_at_s']:.1f} s")
-                         for r in bad) or "-"
+        lost = ", ".join(("" if r["seed"] is None else f"seed {r['seed']}: ")
+                         + (r.get("error") or f"lost at {r['lost_path_at_s']:.1f} s") for r in bad) or "-"
         tgt, met = "", ""
         if ctl == "mfc":
             t = TARGETS[cond]
             tgt = ", ".join(f"{k.split('_')[0]} <= {v:.3g}" for k, v in t.items()) or "keeps the road"
             ok = not bad and all(r.get(k) is not None and r[k] <= v for r in rs for k, v in t.items())
             met = "**yes**" if ok else "no"
-        lines.append(f"| {CONDITIONS[cond][0]} | {ctl} | {len(rs)} | " + " | ".join(cells)
+        lines.append(f"| {CONDITIONS[cond]} | {ctl} | {len(rs)} | " + " | ".join(cells)
                      + f" | {lost} | {tgt} | {met} |")
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m components.analysis.ins_study", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="logs/ins")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    ap.add_argument("--only", nargs="+", default=["mfc", "pid", "flat"], choices=["mfc", "pid", "flat"])
-    ap.add_argument("--conditions", nargs="+", default=[c for c in CONDITIONS if not c.startswith("l2")],
-                    choices=list(CONDITIONS))
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--keep-logs", action="store_true")
-    ap.add_argument("--set", dest="extra", action="append", default=[], help="added to every case")
-    a = ap.parse_args(argv)
-    out = pathlib.Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    todo = cases(a.conditions, a.only, a.seeds)
-    for c in todo:
-        c["sets"] += a.extra
-    t0 = time.perf_counter()
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=a.jobs, mp_context=ctx) as pool:
-        rows = list(pool.map(run_case, todo, [str(out)] * len(todo), [a.keep_logs] * len(todo)))
-    (out / "results.json").write_text(json.dumps(rows, indent=1))
-    text = table(rows)
-    (out / "table.md").write_text(text)
-    print(text)
-    print(f"{len(rows)} runs in {time.perf_counter() - t0:.0f} s; {out / 'results.json'}", file=sys.stderr)
-    return 0
+def summary(rows: list[dict], out: pathlib.Path | None = None) -> str:
+    """The campaigns' ``summary:`` hook: the table (and, with ``out``, OUT/tables.md)."""
+    text = table(study_rows(rows))
+    if out is not None:
+        (pathlib.Path(out) / "tables.md").write_text(text)
+    return text
 
+
+def read_rows(out: str | pathlib.Path) -> list[dict]:
+    """A campaign output folder's rows, from OUT/results.jsonl, in case order (read only: a
+    campaign may still be appending; a line not whole yet is skipped)."""
+    import json
+    rows = []
+    for line in (pathlib.Path(out) / "results.jsonl").read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return sorted(rows, key=lambda r: int(r["index"]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the table of each campaign output folder given (from its results.jsonl)."""
+    args = sys.argv[1:] if argv is None else argv
+    if not args or any(a.startswith("-") for a in args):
+        print("usage: python -m components.analysis.ins_study OUT [OUT ...]   (OUT: the --out of "
+              "dataflow campaign campaigns/ins.yaml or campaigns/ins_level2.yaml)", file=sys.stderr)
+        return 2
+    for a in args:
+        try:
+            rows = read_rows(a)
+        except OSError as exc:
+            print(f"error: {a}: {exc.strerror}: run dataflow campaign campaigns/ins.yaml --out {a}", file=sys.stderr)
+            return 1
+        print(table(study_rows(rows)), end="")
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())
