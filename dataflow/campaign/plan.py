@@ -34,13 +34,13 @@ A top-level key ``x-NAME`` is ignored: the place for YAML anchors (``x-noise: {i
 that cases share (``set: [*ins, {vehicle.mu: 0.7}]``).
 
 Cases are numbered in a fixed order (explicit cases, then graphs, then the grid in the file's
-order of factors, a case's own factors last, then samples), so a case's id, overrides and seed never depend on how many
-workers run them or where.  Random factors are drawn from a generator seeded by the campaign
-seed and the case index alone.  With ``seeds: graph`` every case runs with the seed its graph
-file gives (``seed:``, default 0; a case's own ``set: {seed: N}`` wins), the seed ``dataflow run``
-uses: a campaign that reproduces earlier single runs gets their noise draws bit for bit.  Every
-error is a one-line :class:`~dataflow.graph.GraphError` (``file:line: key: message``), raised
-before anything runs or is written.
+order of factors, a case's own factors last, then samples), so a case's id, overrides and seed
+never depend on how many workers run them or where.  Random factors are drawn from a generator
+seeded by the campaign seed and the case index alone.  With ``seeds: graph`` every case runs with
+the seed its graph file gives (``seed:``, default 0; a case's own ``set: {seed: N}`` wins), the
+seed ``dataflow run`` uses: a campaign that reproduces earlier single runs gets their noise draws
+bit for bit.  Every error is a one-line :class:`~dataflow.graph.GraphError` (``file:line: key:
+message``), raised before anything runs or is written.
 """
 
 from __future__ import annotations
