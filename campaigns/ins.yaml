@@ -2,7 +2,7 @@
 # issue's targets, with the three controllers on the filtered state (graphs/sil_ins{,_pid,_flat}.yaml:
 # honest accelerometer, PathStateFilter, MFC / PID / flatness on the filtered e_y, de_y and V_x), for
 # the observer's noise seeds 0..4 (the noise-free condition once): 123 runs of 48-60 simulated s,
-# about 6 minutes with 2 workers on 2 cores:
+# about 3 minutes with 2 workers on 2 cores (179 s measured):
 #   dataflow campaign campaigns/ins.yaml --out logs/ins --workers 2
 # OUT/tables.md holds the level-1 table of docs/ins-control.md verbatim (OUT/summary.md has it too,
 # after the runner's own tables).  The numbers: components.analysis.report:log_metrics (the graphs'

@@ -1,7 +1,7 @@
 # The INS-grade sensor study of docs/ins-control.md (issue 13), level 2: MFC on the filtered state
 # on the multi-body car and the Satory-like road, the planner told mu (graphs/sil_ins_level2.yaml),
 # at mu = 1 and 0.5, for the observer's noise seeds 0..4: 10 runs of 190-240 simulated s, about
-# 4 minutes with 2 workers on 2 cores:
+# 1.5 minutes with 2 workers on 2 cores (76 s measured):
 #   dataflow campaign campaigns/ins_level2.yaml --out logs/ins-l2 --workers 2
 # OUT/tables.md holds the level-2 table of docs/ins-control.md (components.analysis.ins_study:summary,
 # as campaigns/ins.yaml).

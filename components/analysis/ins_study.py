@@ -1,8 +1,8 @@
 """The tables of ``docs/ins-control.md`` (issue 13's INS-grade sensor study), from the rows of
 ``campaigns/ins.yaml`` (level 1) and ``campaigns/ins_level2.yaml`` (level 2)::
 
-    dataflow campaign campaigns/ins.yaml --out logs/ins --workers 2            # 123 runs, ~6 min on 2 cores
-    dataflow campaign campaigns/ins_level2.yaml --out logs/ins-l2 --workers 2  # 10 runs, ~4 min
+    dataflow campaign campaigns/ins.yaml --out logs/ins --workers 2            # 123 runs, ~3 min on 2 cores
+    dataflow campaign campaigns/ins_level2.yaml --out logs/ins-l2 --workers 2  # 10 runs, ~1.5 min
     python -m components.analysis.ins_study logs/ins [logs/ins-l2]             # the table(s) again, from OUT/results.jsonl
 
 The campaigns run every case (``graphs/sil_ins{,_pid,_flat}.yaml``, level 2
