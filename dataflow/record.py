@@ -5,13 +5,13 @@ One channel per topic (``component/port``), ``log_time`` = the sample's time ``t
 with latency; replay uses it to publish the sample on the same tick), the sample's ``seq`` as
 the MCAP sequence, one ``ros2msg`` schema per message type and ``cdr``
 message encoding (the wire bytes as they are, which Foxglove and ROS 2 tools read).  The file is
-chunked (zstd by default) and indexed, so a time window reads without scanning; a closed chunk
-is compressed and written by the writer's thread, off the tick's path.  A chunk is
+chunked (zstd by default) and indexed, so a time window reads without scanning; in realtime mode
+a closed chunk is compressed and written by the writer's thread, off the tick's path.  A chunk is
 written when it holds ``chunk_size`` bytes (1 MiB: about 4 s of the SIL graphs) or, with
 ``chunk_duration`` (the graph's ``record: {chunk_duration: 1s}``), when it spans that much sim
-time: a killed recorder loses the chunk it was building (at most that much) and the closed
-chunks its writer thread had not written yet (milliseconds of wall time; at most
-:data:`~dataflow.mcap_writer.QUEUE`).  Metadata
+time: a killed recorder loses the chunk it was building (at most that much) and, in realtime
+mode, the closed chunks its writer thread had not written yet (milliseconds of wall time; at
+most :data:`~dataflow.mcap_writer.QUEUE`).  Metadata
 ``dataflow.run`` holds the graph as run, the run id, the seeds and the package versions;
 ``dataflow.summary`` (written on every way out, normal or not) says how the run ended.
 
@@ -83,7 +83,10 @@ class Recorder(Component):
         self._file = open(path, "wb", buffering=0)
         w = McapWriter(self._file, chunk_size=self.params.chunk_size, compression=self.params.compression,
                        profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip(),
-                       chunk_duration=self.params.chunk_duration, background=True)
+                       chunk_duration=self.params.chunk_duration,
+                       # realtime: chunks written off the tick's path (deadlines); sim: inline, as
+                       # the thread's GIL hand-offs cost a single-process run ~10 % (measured)
+                       background=self.info.get("mode") == "realtime")
         self.writer = w
         schemas: dict[str, int] = {}
         topics: dict[str, type[Message]] = {t: m for t, m in self.info.get("topics", {}).items()

@@ -516,8 +516,8 @@ def test_a_kill_9_loses_at_most_chunk_duration_of_the_run(tmp_path, chunk_durati
     """Killed at t = 8 s (tick 1600), the recorder had closed the chunks up to ``kept``; it loses
     the chunk it was building: [7, 8) s with 1 s chunks (the default), [7.75, 8) s with 250 ms
     ones; and with only the 1 MiB bound (null), all of it (1600 samples of 43 bytes are 69 KB).
-    The writer thread may not have written the last QUEUE closed chunks yet (a few ms of wall
-    time, much sim time in this fast run): those are lost too, whole, never a part of one."""
+    (In realtime mode the writer thread may not have written the last QUEUE closed chunks yet:
+    those are lost too, whole, never a part of one; the bound below allows for it.)"""
     g = tmp_path / "killed.yaml"
     g.write_text(KILLED.format(extra=f", chunk_duration: {chunk_duration}" if chunk_duration else ""))
     log, out = tmp_path / "k.mcap", tmp_path / "rec.mcap"
