@@ -330,7 +330,8 @@ class Sizer:
         """The case, run again when its guess was far off (too short a run), and once more when
         it took over 1.6x what the run before it in its series predicts (another process took
         the cores meanwhile, or a knee): the faster of the two."""
-        guess = self.guess_us(c) if any(d.series == c.series for d in self.seen) else None
+        # (a one-component run is mostly the fixed cost of a tick: no base for a prediction)
+        guess = self.guess_us(c) if any(d.series == c.series and d.n >= 10 for d in self.seen) else None
         ticks = self.ticks(c)
         r = run_case(c, ticks, scratch)
         if r.wall_s < 0.4 * self.target and ticks < self.max:
@@ -668,11 +669,11 @@ def print_table(results: list[Result]) -> None:
               f"{r.us_per_tick:9.2f} {r.us_per_tick / c.n:8.3f} {r.worker_rss_mb:7.1f} {r.worker_vmpeak_mb:7.0f}")
 
 
-def figure(results: list[Result], d: dict, sil: dict, path: pathlib.Path) -> None:
+def figure(results: list[Result], d: dict, sil: dict, path: pathlib.Path, title: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+    fig, ax = plt.subplots(2, 3, figsize=(17, 9))
     colors = {1: "C0", 10: "C1", 50: "C2"}
     styles = {"chain": "-", "fan": "--"}
     # one process, every K
@@ -741,10 +742,52 @@ def figure(results: list[Result], d: dict, sil: dict, path: pathlib.Path) -> Non
     a.set(xscale="log", xlabel="components in the worker", ylabel="peak RSS (VmHWM) [MB]",
           title=f"d: {d.get('trivial_component_rss_mb', '?')} MB a trivial component (target <= 1)")
     a.legend(fontsize=7)
-    fig.suptitle(f"How cost grows (issue 15): {time.strftime('%Y-%m-%d %H:%M')}, load {load()}", fontsize=10)
+    # the cost a component by topics, one process
+    a = ax[0][2]
+    for shape in SHAPES:
+        for n in SIZES[1:]:
+            rs = sorted((r for r in results if r.case.procs == 0 and r.case.n == n and r.case.shape == shape
+                         and not r.case.pin), key=lambda r: r.case.k)
+            if rs:
+                a.plot([r.case.k for r in rs], [r.us_per_tick / n for r in rs], styles[shape], marker="o",
+                       color=f"C{SIZES.index(n)}", label=f"{shape}, n={n}")
+    a.set(xscale="log", yscale="log", xlabel="topics a component (K)", ylabel="wall time a tick / n [us]",
+          title="--processes single: a component's cost by its topics")
+    a.legend(fontsize=7, ncol=2)
+    # the largest worker's peak against the samples it takes in a tick
+    a = ax[1][2]
+    for k in TOPICS:
+        rs = [r for r in results if r.case.procs >= 2 and r.case.k == k and not r.case.pin]
+        if rs:
+            a.scatter([r.case.cross for r in rs], [r.worker_rss_mb for r in rs], s=16, color=colors[k],
+                      label=f"K={k}, as run")
+    a.set(xscale="symlog", xlabel="samples a tick across processes",
+          ylabel="largest worker's peak RSS (VmHWM) [MB]",
+          title="worker processes: peak RSS against the traffic")
+    a.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _case_of(row: dict) -> Case:
+    mode = row["processes"]
+    pin = mode.endswith("-cpu0")
+    mode = mode.removesuffix("-cpu0")
+    return Case(row["shape"], row["n"], 0 if mode == "single" else int(mode.rstrip("p")), row["topics"], pin)
+
+
+def replot(json_path: pathlib.Path, out: pathlib.Path) -> int:
+    """The figure again from a run's JSON line (the last line of its stdout, or a file of it)."""
+    data = json.loads(json_path.read_text().strip().splitlines()[-1])
+    results = [Result(_case_of(r), r["ticks"], r["wall_s"], r["us_per_tick"], r["worker_rss_mb"],
+                      r["worker_vmpeak_mb"], {}) for r in data["cases"]]
+    title = (f"How cost grows (issue 15): {data['started']}, load before {data['load_before']}, "
+             f"after {data['load_after']}")
+    figure(results, data, data.get("sil", {}), out, title)
+    print(f"# figure: {out}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -753,7 +796,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--target", type=float, default=None, help="wall seconds a run (default 1.5, quick 0.3)")
     ap.add_argument("--figure", type=pathlib.Path, default=BENCH / "scaling.png")
     ap.add_argument("--no-memory", action="store_true", help="skip bench/scaling_memory.py's breakdown")
+    ap.add_argument("--replot", type=pathlib.Path, metavar="JSON",
+                    help="only draw the figure again from an earlier run's output (its JSON last line)")
     args = ap.parse_args(argv)
+    if args.replot:
+        return replot(args.replot, args.figure)
     target = args.target or (0.3 if args.quick else 1.5)
     started, load0 = time.strftime("%Y-%m-%d %H:%M:%S"), load()
     t_start = time.monotonic()
@@ -831,7 +878,8 @@ def main(argv: list[str] | None = None) -> int:
     if errors:
         print(f"# {len(errors)} failed: {'; '.join(errors)}")
     try:
-        figure(results, derived, sil, args.figure)
+        figure(results, derived, sil, args.figure,
+               f"How cost grows (issue 15): {started}, load before {load0}, after {load()}")
         print(f"# figure: {args.figure}")
     except Exception as exc:       # the numbers stand without it
         print(f"# no figure: {type(exc).__name__}: {exc}", file=sys.stderr)
