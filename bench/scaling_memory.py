@@ -4,6 +4,7 @@ phase in this one process, with the resident set (VmRSS) after each phase and th
     python bench/scaling_memory.py sil graphs/sil.yaml sim      # the SIL's 'sim' placement group
     python bench/scaling_memory.py trivial 200 1                # a chain of 200 trivial components, K topics
     python bench/scaling_memory.py zenoh 2000                   # per declared publisher, subscriber, token
+    python bench/scaling_memory.py window chain 10 2 50 1400 256 64 16   # a receiving worker's peak by clock.window
 
 ``sil``: import the runtime (dataflow.worker), load the graph (imports every component module),
 build the group's nodes, import numba (when a component module of the group uses
@@ -12,7 +13,11 @@ worker declares (a publisher per output, a subscriber per input topic, a livelin
 component).  The recorder is left out.  ``trivial``: the same for a generated chain, then 1,000
 ticks in this process (the executor of a worker, without zenoh) with tracemalloc's count of
 the Python memory the ticks hold.  ``zenoh``: a bare session, N publishers, N subscribers, N
-liveliness tokens.  Last line: one JSON object, MB (``*_kb``: kB an item).
+liveliness tokens.  ``window``: a generated graph (bench/scaling.py's shape, n, workers, K) run
+for TICKS ticks with each ``clock.window`` given: the wall time a tick and each worker's peak
+RSS (a worker that receives samples from another process holds zenoh's 48 KiB receive buffer of
+each sample not yet taken by its Python callback, and the window bounds how many ticks, so how
+many samples, may be in flight).  Last line: one JSON object, MB (``*_kb``: kB an item).
 """
 
 from __future__ import annotations
@@ -152,6 +157,23 @@ def zenoh(n: int) -> dict:
     return out
 
 
+def window(shape: str, n: int, procs: int, k: int, ticks: int, windows: list[int]) -> dict:
+    import scaling as S
+    import tempfile
+    c = S.Case(shape, n, procs, k)
+    out = {"case": c.name, "ticks": ticks}
+    with tempfile.TemporaryDirectory() as d:
+        g = pathlib.Path(d) / "window.yaml"
+        for w in windows:
+            g.write_text(c.graph(ticks).replace("mode: sim}", f"mode: sim, window: {w}}}"))
+            r = S.run_graph([g, "--no-record"], workers=procs)
+            one = {"us_per_tick": round(r.wall_s / r.ticks * 1e6, 1),
+                   "rss_mb": {p: round(v, 1) for p, v in sorted(r.rss_mb.items())}}
+            out.setdefault(f"window_{w}", []).append(one)      # a window given twice: both runs
+            print(json.dumps({w: one}), file=sys.stderr, flush=True)
+    return out
+
+
 def main(argv: list[str]) -> int:
     kind, *rest = argv
     if kind == "sil":
@@ -160,8 +182,11 @@ def main(argv: list[str]) -> int:
         out = trivial(int(rest[0]), int(rest[1]))
     elif kind == "zenoh":
         out = zenoh(int(rest[0]))
+    elif kind == "window":
+        out = window(rest[0], *map(int, rest[1:5]), [int(w) for w in rest[5:]])
     else:
-        raise SystemExit(f"unknown kind {kind!r}: sil GRAPH PROCESS | trivial N K | zenoh N")
+        raise SystemExit(f"unknown kind {kind!r}: sil GRAPH PROCESS | trivial N K | zenoh N | "
+                         "window SHAPE N WORKERS K TICKS W ...")
     print(json.dumps(out))
     return 0
 
