@@ -497,10 +497,13 @@ def zenoh_stream_us(size: int, n: int, windows: int, warmup: int, runtime_settin
 
 
 def sample_bytes() -> int:
-    """The bytes a worker puts for one sample of the kit's message (header + message)."""
-    from dataflow.transport import HEADER
+    """The bytes a worker puts for one sample of the kit's message (header + message; a tree
+    without ``transport.HEADER``, whose links batch samples, gets the same 25-byte header)."""
+    import struct
+    from dataflow import transport
     from scaling_kit import Count
-    return HEADER.size + len(Count(n=1)._raw)
+    header = getattr(transport, "HEADER", None)
+    return (header.size if header is not None else struct.calcsize("<qqqB")) + len(Count(n=1)._raw)
 
 
 # ---------------------------------------------------------------- fits
