@@ -9,8 +9,8 @@ phase in this one process, with the resident set (VmRSS) after each phase and th
 ``sil``: import the runtime (dataflow.worker), load the graph (imports every component module),
 build the group's nodes, import numba (when a component module of the group uses
 components.jit), set each component up and reset it, open a zenoh session and declare what the
-worker declares (a publisher per output, a subscriber per input topic, a liveliness token per
-component).  The recorder is left out.  ``trivial``: the same for a generated chain, then 1,000
+worker declares (a publisher and a subscriber a link to each other process, or in older trees one
+an output and one an input topic; a liveliness token per component).  The recorder is left out.  ``trivial``: the same for a generated chain, then 1,000
 ticks in this process (the executor of a worker, without zenoh) with tracemalloc's count of
 the Python memory the ticks hold.  ``zenoh``: a bare session, N publishers, N subscribers, N
 liveliness tokens.  ``window``: a generated graph (bench/scaling.py's shape, n, workers, K) run
@@ -66,7 +66,8 @@ def sil(graph_path: str, process: str) -> dict:
     import dataflow.worker  # noqa: F401
     from dataflow.graph import load_graph
     from dataflow.runtime import build_nodes
-    from dataflow.transport import data_key, live_key, publisher
+    from dataflow import transport
+    from dataflow.transport import live_key, publisher
     ph.mark("import_runtime")
     g = load_graph(graph_path)
     ph.mark("load_graph_and_component_modules")
@@ -84,8 +85,14 @@ def sil(graph_path: str, process: str) -> dict:
         ph.out[f"setup_{n.name}_s"] = round(time.perf_counter() - t, 2)
     s = _session()
     ph.mark("zenoh_session")
-    decl = [publisher(s, data_key("x", o.topic)) for n in nodes for o in n.out_list]
-    decl += [s.declare_subscriber(data_key("x", b.topic), lambda zs: None) for n in nodes for b in n.inputs]
+    if hasattr(transport, "link_key"):   # a publisher and a subscriber a pair of processes (links)
+        peers = sorted({c.process for c in g.components.values()} - {process})
+        decl = [publisher(s, transport.link_key("x", process, p)) for p in peers]
+        decl += [s.declare_subscriber(transport.link_key("x", p, process), lambda zs: None) for p in peers]
+    else:                                 # older trees: a publisher an output, a subscriber an input
+        decl = [publisher(s, transport.data_key("x", o.topic)) for n in nodes for o in n.out_list]
+        decl += [s.declare_subscriber(transport.data_key("x", b.topic), lambda zs: None)
+                 for n in nodes for b in n.inputs]
     decl += [s.liveliness().declare_token(live_key("x", process, n.name)) for n in nodes]
     ph.mark("zenoh_declarations")
     out = ph.result()
