@@ -630,9 +630,17 @@ def derive(results: list[Result], noop: dict, bare: dict) -> dict:
         pts = cross_points(results, pin)
         if not pts:
             continue
-        slope, _, _ = common_slope(pts)
+        # the headline: K = 1, one sample a tick on each link, as the bare stream's one sample a
+        # put (a tree whose links batch a tick's samples into one put pays less a sample at K > 1)
+        one = [p for p in pts if p[0][2] == 1]
+        basis = one if len({x for _, x, _ in one}) >= 2 else pts
+        slope, _, _ = common_slope(basis)
         d["cross_sample_us" + sfx] = round(slope, 3)
         d["cross_sample_x" + sfx] = round(slope / ref["us"], 2)
+        d["cross_sample_basis" + sfx] = "K=1" if basis is one else "every K"
+        pooled = common_slope(pts)[0]
+        d["cross_sample_us_every_k" + sfx] = round(pooled, 3)
+        d["cross_sample_x_every_k" + sfx] = round(pooled / ref["us"], 2)
         d["bare_zenoh_put_recv_us" + sfx] = round(ref["us"], 3)
         for i, (what, dims) in enumerate((("n", SIZES), ("topics", TOPICS))):
             by = {}
@@ -721,11 +729,13 @@ def figure(results: list[Result], d: dict, sil: dict, path: pathlib.Path, title:
                           label=f"{tag}, K={k}")
         xmax = max(x for _, x, _ in pts)
         sfx = "" if pin else "_wall"
+        slope = d.get("cross_sample_us_every_k" + ("" if pin else "_wall"), slope)
         a.plot([0, xmax], [0, slope * xmax], "k-" if pin else "k--", lw=1,
-               label=f"{tag}: {slope:.2f} us a sample = {d.get('cross_sample_x' + sfx, '?')}x bare "
+               label=f"{tag}, every K: {slope:.2f} us a sample = {d.get('cross_sample_x_every_k' + sfx, '?')}x bare "
                      f"({d.get('bare_zenoh_put_recv_us' + sfx, 0):.2f} us)")
     a.set(xlabel="samples a tick across processes", ylabel="tick cost over the graph's own intercept [us]",
-          title=f"b: a sample across processes (target <= {TARGETS['cross_sample_x']}x bare zenoh)")
+          title=f"b: a sample across processes, one CPU, K=1: {d.get('cross_sample_us', '?')} us = "
+                f"{d.get('cross_sample_x', '?')}x bare (target <= {TARGETS['cross_sample_x']}x)")
     a.legend(fontsize=7)
     # memory
     a = ax[1][1]
@@ -786,6 +796,10 @@ def replot(json_path: pathlib.Path, out: pathlib.Path) -> int:
     data = json.loads(json_path.read_text().strip().splitlines()[-1])
     results = [Result(_case_of(r), r["ticks"], r["wall_s"], r["us_per_tick"], r["worker_rss_mb"],
                       r["worker_vmpeak_mb"], {}) for r in data["cases"]]
+    # derived again from the cases (the same data; this file's way of deriving): printed as JSON
+    noop = {"median": data["noop_call_ns"], "min": data["noop_call_ns_min"]}
+    data.update(derive(results, noop, data["bare_zenoh"]))
+    print(json.dumps({k: v for k, v in data.items() if k not in ("cases", "memory", "linearity")}))
     title = (f"How cost grows (issue 15): {data['started']}, load before {data['load_before']}, "
              f"after {data['load_after']}")
     figure(results, data, data.get("sil", {}), out, title)
@@ -855,10 +869,11 @@ def main(argv: list[str] | None = None) -> int:
         if f"overhead_x_k{k}" in derived:
             print(f"    K={k}: {derived[f'overhead_ns_per_component_k{k}']} ns a component "
                   f"({derived[f'overhead_ns_per_component_k{k}'] / k:.1f} ns a topic)")
-    print(f"(b) a sample across processes, every process on one CPU: {derived.get('cross_sample_us', '?')} us = "
-          f"{derived.get('cross_sample_x', '?')}x a bare zenoh put+receive on one CPU of {bare['cpu0']['us']:.2f} us "
-          f"(target <= {TARGETS['cross_sample_x']:g}x); by n: {derived.get('cross_sample_us_by_n')}, "
-          f"by K: {derived.get('cross_sample_us_by_topics')}")
+    print(f"(b) a sample across processes, every process on one CPU ({derived.get('cross_sample_basis')}): "
+          f"{derived.get('cross_sample_us', '?')} us = {derived.get('cross_sample_x', '?')}x a bare zenoh put+receive "
+          f"on one CPU of {bare['cpu0']['us']:.2f} us (target <= {TARGETS['cross_sample_x']:g}x); every K: "
+          f"{derived.get('cross_sample_us_every_k')} us = {derived.get('cross_sample_x_every_k')}x; by n: "
+          f"{derived.get('cross_sample_us_by_n')}, by K: {derived.get('cross_sample_us_by_topics')}")
     print(f"    as run (2 cores, wall): {derived.get('cross_sample_us_wall', '?')} us = "
           f"{derived.get('cross_sample_x_wall', '?')}x the bare stream unpinned ({bare['free']['us']:.2f} us); "
           f"by n: {derived.get('cross_sample_us_wall_by_n')}, by K: {derived.get('cross_sample_us_wall_by_topics')}")
