@@ -122,6 +122,7 @@ class Node:
         self.steps = 0
         self.failed = False       # a node that raised never steps again (the run is ending)
         self.rebases: list[tuple[int, int]] = []   # (from tick, start_ns): a seek changes the time base
+        self.fed_remotely = False   # an input comes from another process (set by the worker)
 
     @property
     def done(self) -> bool:
@@ -289,7 +290,7 @@ class Executor:
         self.current: Node | None = None   # the node inside a step (or setup/reset/teardown) now
         self.phase = "step"                # what ``current`` is doing
         self.stop = False                  # set from another thread: run no further step
-        self.flush: list[Callable[[], None]] = []   # after each sweep: send what it batched (a worker's links)
+        self.flush: list[Callable[[], None]] = []   # send what the links batched (a worker's)
         self.by_topic: dict[str, list[InBuffer]] = {}
         for n in nodes:
             for b in n.inputs:
@@ -328,6 +329,7 @@ class Executor:
         try:
             while not self.stop:
                 before = ran
+                urgent = False
                 for n in nodes:
                     if n.next_tick <= horizon and n.next_tick < n.n_ticks and not n.failed and n.ready():
                         if self.stop:
@@ -335,10 +337,12 @@ class Executor:
                         self.current = n
                         n.run_tick()
                         ran += 1
+                        urgent = urgent or n.fed_remotely
                 if ran == before:
                     break
-                for flush in self.flush:   # what this sweep (a tick of each ready node) sent each
-                    flush()                # other process: one put a process
+                if urgent:   # a sweep that answered other processes: send it now (one put a
+                    for flush in self.flush:   # process); what runs ahead of them rides with
+                        flush()                # the next such sweep or the pass's end (the worker)
         finally:
             self.current = None
         return ran

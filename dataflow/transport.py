@@ -31,8 +31,9 @@ __all__ = ["link_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open
 
 FRAME = struct.Struct("<HIqqqB")     # topic id, message length, tick, t, seq, flag
 #: [bytes] the largest payload one zenoh put may carry: the low-latency transport does not fragment
-#: and loses a message of about 49,140 B or more without an error at the sender (docs/transport.md)
-MAX_PAYLOAD = 48 * 1024
+#: and loses a message of about 49,140 B or more without an error at the sender (docs/transport.md),
+#: so a link's batch of frames stops well short of it
+MAX_PAYLOAD = 48_000
 _MARK = 0
 _DATA = 1
 

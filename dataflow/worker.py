@@ -10,8 +10,10 @@ graph, a failure at once, and how its teardown went.  SIGUSR1 dumps its threads'
 Threads: the *body* thread opens the session and sets the components up; steps run inside zenoh's
 callbacks (a sample or a horizon update arrives, the ready steps run at once and publish, so a
 hop costs one delivery and no thread hand-off; what a sweep of the executor (a tick of each ready
-component) sends another process goes in one put on the link to it, and arrives in one
-callback); the *main* thread watches: it ends the worker on
+component) sends another process goes in one put on the link to it, and arrives in one callback;
+the samples of components that run ahead of everything remote, such as sources, are batched
+until a sweep steps a component fed by another process, or the pass ends); the *main* thread
+watches: it ends the worker on
 a stop, a failure, SIGTERM or a lost supervisor, names a call that does not return (the tick
 timeout), and tears the components down.  The recorder closes the log last, with the summary the
 supervisor sends once every process has torn down (so teardown errors are in the log).
@@ -153,9 +155,10 @@ class Worker:
         self._progress_pub = publisher(self.session, ctl_key(self.run_id, f"progress/{self.process}"))
 
     def _declare_data(self) -> None:
-        """A link to each process that reads an output of this one (one publisher; what a sweep of
-        the executor publishes for it sent in one put when the sweep is done), and one subscriber
-        for the links of the others to this one."""
+        """A link to each process that reads an output of this one (one publisher; what the
+        executor publishes for it sent in one put when a sweep that stepped a component fed by
+        another process is done, or when its pass ends), and one subscriber for the links of the
+        others to this one."""
         ids = topic_ids(self.types)
         self._names = {i: t for t, i in ids.items()}
         readers: dict[str, set] = {}
@@ -167,8 +170,10 @@ class Worker:
                 dsts = sorted(readers.get(out.topic, set()) - {self.process})
                 if dsts:
                     out.remote = _sender([self._link(d) for d in dsts], ids[out.topic], out.topic)
-        self._flush = self.ex.flush = [link.flush for link in self.links.values()]   # after each sweep
+        self._flush = self.ex.flush = [link.flush for link in self.links.values()]
         remote = set(self.ex.remote_topics())
+        for n in self.nodes:   # a sweep that steps one of these is flushed at once (Executor.run_ready)
+            n.fed_remotely = any(b.topic in remote for b in n.inputs)
         for src in sorted({c.process for c in self.graph.components.values()
                            if any(f"{c.name}/{p}" in remote for p in c.outputs)}):
             # one subscriber a sending process, on its exact key (no wildcard to match per sample)

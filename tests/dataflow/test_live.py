@@ -156,7 +156,7 @@ def test_a_sample_too_big_to_cross_processes_is_named_not_lost(tmp_path):
     r = dataflow("run", str(g), "--no-record", timeout=60)
     assert r.returncode == 1
     assert re.search(r"component .src. failed at tick 0 \(t=0.000 s\): src/out: a sample of \d+ bytes cannot cross "
-                     r"to another process \(at most 49121:", r.stderr), r.stderr   # 48 KiB less a frame's header
+                     r"to another process \(at most 47969:", r.stderr), r.stderr   # MAX_PAYLOAD less a frame's header
 
 
 from dataflow import Component, Input, Output  # noqa: E402

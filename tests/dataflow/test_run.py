@@ -14,7 +14,8 @@ from dataflow.graph import load_graph, parse_graph
 from dataflow.log import LogError, log_info, read_metadata
 from dataflow.single import run_single
 from dataflow.supervisor import run_multi
-from tests.kit import children, log_messages, wait_for
+from dataflow import Component, Output
+from tests.kit import Num, children, log_messages, wait_for
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 GRAPHS = sorted((ROOT / "graphs").glob("*.yaml"))
@@ -218,3 +219,34 @@ def test_every_dispatch_mode_gives_the_same_log(tmp_path, monkeypatch, dispatch)
     r = run(g, "multi", b)
     assert r.status == "completed", r.error
     assert log_messages(a) == log_messages(b)
+
+
+class Wide(Component):
+    """Eight outputs a tick and no inputs: it runs ahead of the recorder, so a worker batches
+    many ticks of its samples into one put (up to transport.MAX_PAYLOAD)."""
+
+    o0, o1, o2, o3, o4, o5, o6, o7 = (Output(Num) for _ in range(8))
+
+    def step(self, now, inputs):
+        return {f"o{i}": Num(v=float(now + i)) for i in range(8)}
+
+
+WIDE = """\
+name: wide
+clock: {period: 1ms, duration: 3s}
+record: {topics: ["*"], process: rec}
+components:
+  wide: {type: tests.dataflow.test_run:Wide}
+"""
+
+
+def test_batches_of_a_source_running_ahead_reach_a_recorder_in_another_process_whole(tmp_path):
+    """A source 256 ticks ahead fills its link's batches to the limit: none may be lost (zenoh's
+    low-latency transport drops a put of ~49,140 B or more without an error)."""
+    g = parse_graph(WIDE, file=str(tmp_path / "wide.yaml"), base_dir=tmp_path)
+    p = tmp_path / "w.mcap"
+    r = run_multi(g, record_path=p, progress=False, tick_timeout=30)
+    assert r.status == "completed", r.error
+    counts = {t: s.count for t, s in log_info(p).topics.items()}
+    assert counts == {f"wide/o{i}": 3000 for i in range(8)}
+    assert [m[3] for m in log_messages(p, ["wide/o7"])] == list(range(3000))   # every sequence, in order
