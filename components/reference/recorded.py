@@ -97,7 +97,7 @@ class RecordedReference(Component):
         return out
 
 
-#: poses in ``path`` at most: a message under zenoh's 48 KiB per sample between processes
+#: poses in ``path`` at most: a message under dataflow.transport.MAX_PAYLOAD (48,000 B) between processes
 MAX_PATH_POSES = 600
 
 
