@@ -14,7 +14,7 @@ chunk's first one: what a killed writer loses (the chunk it was building) is bou
 The statistics list message counts only for channels that have messages, as the ``mcap``
 package's writers do (MCAP checkers reject a count of 0 for a channel no message uses).
 
-With ``background=True`` (the recorder's choice) a closed chunk is compressed and written by a
+With ``background=True`` (the recorder's choice in realtime mode) a closed chunk is compressed and written by a
 writer thread, off the caller's path: zstd, lz4, CRC and file writes release the GIL, so a
 realtime tick no longer waits for the few milliseconds a 1 MiB chunk takes.  The caller only
 appends messages to the chunk being built.  Everything written after the first chunk (chunks,

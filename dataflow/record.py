@@ -78,8 +78,9 @@ class Recorder(Component):
             raise ValueError("recorder: no output path")
         path = pathlib.Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        # unbuffered: each chunk reaches the file when the writer thread has compressed it, so a
-        # killed process loses only the chunks not written yet (see `dataflow recover`)
+        # unbuffered: each chunk reaches the file once it is compressed (inline, or by the writer
+        # thread in realtime mode), so a killed process loses only the chunks not written yet
+        # (see `dataflow recover`)
         self._file = open(path, "wb", buffering=0)
         w = McapWriter(self._file, chunk_size=self.params.chunk_size, compression=self.params.compression,
                        profile="ros2", library=f"dataflow {self.info.get('version', '')}".strip(),

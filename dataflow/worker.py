@@ -114,7 +114,6 @@ class Worker:
         self.session = None
         self._declared: list = []
         self.links: dict[str, _Link] = {}      # process -> the link this one sends it samples on
-        self._flush: list = []
         self._names: dict[int, str] = {}
         self.types = self.graph.topics
 
@@ -170,7 +169,7 @@ class Worker:
                 dsts = sorted(readers.get(out.topic, set()) - {self.process})
                 if dsts:
                     out.remote = _sender([self._link(d) for d in dsts], ids[out.topic], out.topic)
-        self._flush = self.ex.flush = [link.flush for link in self.links.values()]
+        self.ex.flush = [link.flush for link in self.links.values()]
         remote = set(self.ex.remote_topics())
         for n in self.nodes:   # a sweep that steps one of these is flushed at once (Executor.run_ready)
             n.fed_remotely = any(b.topic in remote for b in n.inputs)
@@ -189,8 +188,8 @@ class Worker:
         return link
 
     def _deliver_batch(self, buf: bytes, zs: Any) -> None:
-        """Hand a link's frames to the executor (the caller holds the lock): the hot path of
-        every hop, so :func:`transport.frames` is inlined here."""
+        """Hand a link's frames (:func:`transport.encode_frame`) to the executor (the caller
+        holds the lock): the hot path of every hop."""
         names, types, deliver, unpack, size = self._names, self.types, self.ex.deliver, FRAME.unpack_from, FRAME.size
         at, end, topic = 0, len(buf), None
         try:
@@ -334,8 +333,8 @@ class Worker:
         except StepError as exc:
             self.fail(exc.component, str(exc), tick=exc.tick)
             return
-        finally:   # (each sweep flushes; one cut short by a failure may leave some)
-            for flush in self._flush:
+        finally:   # the pass's end: what ran ahead, and what a failure cut short
+            for flush in self.ex.flush:
                 flush()
         p = self.ex.progress
         if p >= self.reported + self.report_every or (p == self.n_ticks - 1 and p > self.reported):

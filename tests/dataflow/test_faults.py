@@ -239,6 +239,30 @@ def test_a_disk_that_fills_up_ends_the_run_naming_the_recorder_and_the_log_recov
     assert kept.topics["src/out"].count > 1000
 
 
+@pytest.mark.parametrize("mode", ["single", "multi"])
+def test_a_disk_that_fills_up_in_realtime_fails_through_the_writer_thread_and_the_log_recovers(tmp_path, mode):
+    """Realtime mode writes chunks on the recorder's writer thread: its ENOSPC still names the
+    recorder at a tick, exits 1, and leaves a log that `dataflow recover` reads."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare(1)")
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    run = (f"{sys.executable} -m dataflow run {ROOT}/graphs/sil.yaml --mode realtime --speed 10 --duration 60s "
+           f"--record {mnt}/x.mcap --processes {mode}")
+    rec = f"{sys.executable} -m dataflow recover {mnt}/x.mcap {tmp_path}/r.mcap"
+    script = f"mount -t tmpfs -o size=200k tmpfs {mnt} || exit 99; {run}; echo rc=$?; {rec}"
+    p = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=180,
+                       cwd=tmp_path, env=ENV)
+    if p.returncode == 99 or "unshare failed" in p.stderr:
+        pytest.skip(f"cannot mount a tmpfs in a private mount namespace here: {p.stderr.strip()}")
+    assert "rc=1" in p.stdout, (p.stdout, p.stderr)
+    line = [ln for ln in p.stderr.splitlines() if ln.startswith("error: run ")]
+    assert len(line) == 1, p.stderr
+    assert re.search(r"failed: component 'recorder' failed at tick \d+ \(t=[\d.]+ s\): OSError: \[Errno 28\] "
+                     r"No space left on device; \d+ ticks completed; log \S+x.mcap \(incomplete", line[0]), line[0]
+    assert log_info(tmp_path / "r.mcap").topics["vehicle/state"].count > 200   # more than one chunk kept
+
+
 def test_a_copied_graph_whose_input_file_is_missing_is_refused_before_anything_runs(tmp_path, capsys):
     """Issue 10, item 1: sil.yaml copied to another folder, where ../data/ is not."""
     g = tmp_path / "copied.yaml"
