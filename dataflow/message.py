@@ -49,6 +49,7 @@ __all__ = ["Message", "Encoded", "SchemaError", "message_type_from_schema", "mes
 
 _CDR_HEADER = b"\x00\x01\x00\x00"
 _CDR_LE = b"\x00\x01"          # the encapsulation kind: plain CDR, little-endian
+_new_object = object.__new__
 _MAX_PAD = 3                    # trailing pad bytes accepted: XCDR's 2-bit padding count
 
 # python annotation -> (struct code, alignment, ros2msg type name)
@@ -190,10 +191,12 @@ class Message(metaclass=_MessageType):
     def from_bytes(cls, data: bytes | bytearray | memoryview) -> "Message":
         """Decode bytes produced by :meth:`to_bytes` or by another CDR writer (see the module
         docstring); raises ValueError on a wrong size or header."""
-        if len(data) != cls.size or bytes(data[:4]) != _CDR_HEADER:
+        # the usual case (a log's or another process's bytes, exactly to_bytes's) costs three
+        # checks and no copy: it is on the path of every replayed or received sample
+        if type(data) is not bytes or len(data) != cls.size or not data.startswith(_CDR_HEADER):
             data = cls._canonical(data)
-        self = cls.__new__(cls)
-        self._raw = bytes(data)
+        self = _new_object(cls)
+        self._raw = data
         self._vals = None
         return self
 
@@ -217,7 +220,7 @@ class Message(metaclass=_MessageType):
             raw = _CDR_HEADER + cls._struct.pack(*values)
         except struct.error as exc:
             raise TypeError(f"{cls.__name__}.{_first_bad_field(cls, list(values))}: {exc}") from None
-        self = cls.__new__(cls)
+        self = _new_object(cls)
         self._raw = raw
         self._vals = None
         return self
@@ -231,7 +234,7 @@ class Message(metaclass=_MessageType):
         if not cls._all_float or a.shape != (len(cls.fields),):
             raise TypeError(f"{cls.__name__}.from_array: expected {len(cls.fields)} float64 values "
                             f"(all-float64 types only), got shape {a.shape}")
-        self = cls.__new__(cls)
+        self = _new_object(cls)
         self._raw = _CDR_HEADER + a.tobytes()
         self._vals = None
         return self

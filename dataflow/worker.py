@@ -44,6 +44,7 @@ from .transport import (FRAME, MAX_PAYLOAD, DecodeError, ctl_key, encode_frame, 
                         open_listening, open_session, poll_tokens, publisher, ready_key, topic_ids, wait_peers)
 
 _Q = struct.Struct("<q")
+_new_sample = tuple.__new__   # Sample(t, seq, value) without its __new__ (the receive path)
 
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
 
@@ -115,6 +116,7 @@ class Worker:
         self._declared: list = []
         self.links: dict[str, _Link] = {}      # process -> the link this one sends it samples on
         self._names: dict[int, str] = {}
+        self._routes: dict[int, tuple[list, type]] = {}   # topic id -> (its input buffers, its type)
         self.types = self.graph.topics
 
     # ----- zenoh wiring ------------------------------------------------------------------------
@@ -160,6 +162,7 @@ class Worker:
         others to this one."""
         ids = topic_ids(self.types)
         self._names = {i: t for t, i in ids.items()}
+        self._routes = {i: (self.ex.by_topic.get(t, []), self.types[t]) for t, i in ids.items()}
         readers: dict[str, set] = {}
         for c in self.graph.components.values():
             for e in c.inputs:
@@ -189,24 +192,28 @@ class Worker:
 
     def _deliver_batch(self, buf: bytes, zs: Any) -> None:
         """Hand a link's frames (:func:`transport.encode_frame`) to the executor (the caller
-        holds the lock): the hot path of every hop."""
-        names, types, deliver, unpack, size = self._names, self.types, self.ex.deliver, FRAME.unpack_from, FRAME.size
-        at, end, topic = 0, len(buf), None
+        holds the lock): the hot path of every hop, so :meth:`InBuffer.push` is inlined over
+        the topic's route (its input buffers and message type, by topic id)."""
+        routes, unpack, size = self._routes, FRAME.unpack_from, FRAME.size
+        at, end, tid = 0, len(buf), None
         try:
             while at < end:
                 tid, n, tick, t, seq, flag = unpack(buf, at)
                 at += size
-                topic = names[tid]
+                into, cls = routes[tid]
                 if flag:
                     if flag != 1 or at + n > end:
                         raise DecodeError(f"bad frame (flag {flag}, {n} bytes of {end - at} left)")
-                    deliver(topic, tick, Sample(t, seq, types[topic].from_bytes(buf[at:at + n])))
+                    entry = (tick, _new_sample(Sample, (t, seq, cls.from_bytes(buf[at:at + n]))))
                     at += n
                 else:
-                    deliver(topic, tick, None)
+                    entry = (tick, None)
+                for b in into:
+                    b.queue.append(entry)
+                    b.received = tick
         except (DecodeError, ValueError, KeyError, struct.error) as exc:
             src = str(zs.key_expr).split("/")[-2] if zs is not None else "?"
-            on = f"on topic {topic!r}" if topic is not None else "in a batch"
+            on = f"on topic {self._names[tid]!r}" if tid in self._names else "in a batch"
             why = f"unknown topic id {exc}" if isinstance(exc, KeyError) else str(exc)
             raise DecodeError(f"{on} from process {src!r}: {why}") from None
 
