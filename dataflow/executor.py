@@ -129,54 +129,77 @@ class Node:
         return self.next_tick >= self.n_ticks
 
     def ready(self) -> bool:
-        """Every input has what ``next_tick`` needs (:meth:`InBuffer.required`, inlined)."""
+        """Every input has what ``next_tick`` needs (:meth:`InBuffer.required`, inlined; an
+        input that has ``next_tick`` itself has everything it can need)."""
         k = self.next_tick
         for b in self.inputs:
-            j = k - b.delay
-            if j >= 0 and b.received < j - j % b.src_period:
-                return False
+            if b.received < k:
+                j = k - b.delay
+                if j >= 0 and b.received < j - j % b.src_period:
+                    return False
         return True
 
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance.
 
-        The hot path of every run: :meth:`InBuffer.take` is inlined, and the step's
-        :class:`Inputs` takes the dict built here as its namespace (no copy)."""
+        The hot path of every run: :meth:`InBuffer.take` is inlined (``latest`` and
+        ``trigger`` inputs keep only the newest sample, without a list), and the step's
+        :class:`Inputs` takes the dict built here as its namespace (no copy).  The dict holds
+        the ports in the component's input order (the recorder writes in that order)."""
         k = self.next_tick
         if self.rebases and k >= self.rebases[0][0]:
             self.start_ns = self.rebases.pop(0)[1]
         now = self.start_ns + k * self.tick_ns
         values: dict[str, Any] = {}
-        new = []
+        new: list[str] | None = None
         for b in self.inputs:
-            got = []
             q = b.queue
+            held = b.policy in _HOLDS
             if q:
-                j = k - b.delay
-                if j >= 0:
-                    req = j - j % b.src_period
-                    while q and q[0][0] <= req:
-                        smp = q.popleft()[1]
-                        if smp is not None:
-                            got.append(smp)
+                j = k - b.delay   # (j < 0: req < 0, older than every tick)
+                req = j - j % b.src_period
+                if q[0][0] <= req:
+                    if held:
+                        last = None
+                        while q and q[0][0] <= req:
+                            smp = q.popleft()[1]
+                            if smp is not None:
+                                last = smp
+                        got = last is not None
+                        if got and b.event is None:
+                            b.held = last
+                    else:
+                        last = []
+                        while q and q[0][0] <= req:
+                            smp = q.popleft()[1]
+                            if smp is not None:
+                                last.append(smp)
+                        got = bool(last)
+                    if b.event is not None:
+                        if got:
+                            self._apply_event(k, now, b.event)
+                        continue
+                    if got:
+                        if new is None:
+                            new = [b.port]
+                        else:
+                            new.append(b.port)
+                    if held:
+                        values[b.port] = b.held
+                    elif b.policy == "fifo":
+                        values[b.port] = last
+                    else:
+                        b.pending.extend(last)
+                    continue
             if b.event is not None:
-                if got:
-                    self._apply_event(k, now, b.event)
                 continue
-            if got:
-                new.append(b.port)
-            pol = b.policy
-            if pol == "fifo":
-                values[b.port] = got
-            elif pol == "sync":
-                b.pending.extend(got)
-            else:
-                if got:
-                    b.held = got[-1]
+            if held:
                 values[b.port] = b.held
+            elif b.policy == "fifo":
+                values[b.port] = []
         run = True
         if self.triggers:
-            run = any(b.port in new for b in self.triggers)
+            run = new is not None and any(b.port in new for b in self.triggers)
         if run and self.syncs:
             matched = _match(self.syncs)
             if matched is None:
@@ -216,25 +239,41 @@ class Node:
             raise StepError(self.name, k, now, f"event: {describe_exception(exc)}") from exc
 
     def publish(self, k: int, now: int, result: dict | None) -> None:
-        if result and not self._out_names.issuperset(result):
+        """Send each output's sample of tick ``k`` (or its "nothing this tick" marker) to the
+        inputs of this process that read it (:meth:`InBuffer.push`, inlined) and to its remote
+        sink."""
+        if not result:
+            entry = (k, None)
+            for out in self.out_list:
+                for b in out.local:
+                    b.queue.append(entry)
+                    b.received = k
+                if out.remote is not None:   # a marker: far below any payload limit
+                    out.remote(k, None)
+            return
+        if not self._out_names.issuperset(result):
             extra = set(result) - self.outputs.keys()
             raise StepError(self.name, k, now, f"step returned unknown output port(s) {sorted(extra)}"
                             f" (declared: {', '.join(self.outputs) or 'none'})")
+        get = result.get
         for out in self.out_list:
-            v = result.get(out.name) if result else None
+            v = get(out.name)
             s: Sample | None = None
             if v is not None:
-                if isinstance(v, Sample):
-                    t, msg = int(v.t), v.value
-                else:
+                if type(v) is out.type:       # the usual case: a message of the port's own type
                     t, msg = now, v
-                if type(msg) is not out.type and not same_schema(type(msg), out.type):
-                    raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
-                                    f"got {type(msg).__name__}")
+                else:
+                    if isinstance(v, Sample):
+                        t, msg = int(v.t), v.value
+                    else:
+                        t, msg = now, v
+                    if type(msg) is not out.type and not same_schema(type(msg), out.type):
+                        raise StepError(self.name, k, now, f"output {out.name!r} expects {out.type.__name__}, "
+                                        f"got {type(msg).__name__}")
                 s = _new_sample(Sample, (t, out.seq, msg))
                 out.seq += 1
             entry = (k, s)
-            for b in out.local:       # InBuffer.push, inlined
+            for b in out.local:
                 b.queue.append(entry)
                 b.received = k
             if out.remote is not None:
@@ -247,6 +286,7 @@ class Node:
 _new_inputs = object.__new__
 _new_sample = tuple.__new__
 _NOTHING_NEW: frozenset = frozenset()
+_HOLDS = frozenset(("latest", "trigger"))   # the policies that see the newest sample, held
 
 
 def describe_exception(exc: BaseException) -> str:
