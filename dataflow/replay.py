@@ -72,25 +72,24 @@ class Player(Component):
     def setup(self) -> None:
         self._topics = {t: p for p, t in self.params.topics.items()}
         self._types = {p: self.outputs_spec[p].type for p in self.params.topics}
-        self._block: tuple[int, int] | None = None
-        self._last_now: int | None = None
+        self.reset()
 
     def reset(self) -> None:
-        self._block = None
-        self._last_now = None
+        self._lo = self._hi = 0       # the loaded block of publish time: [lo, hi) (none yet)
+        self._expect: int | None = None   # the next tick's time when the replay runs on
+        self._cursors: list[list] = []    # [port, publish times, samples, next index] a port
 
     def _load(self, now: int) -> None:
-        """Samples published in [now, now + BLOCK_NS), indexed per port."""
+        """Samples published in [now, now + BLOCK_NS), one cursor a port."""
         a, b = now, now + self.BLOCK_NS
         block = _block(self.params.log, a - self.MAX_LATENCY_NS, b)
-        self._data = {}
+        self._cursors = []
         for port, topic in self.params.topics.items():
-            cls = self._types[port]
+            from_bytes = self._types[port].from_bytes
             items = sorted((pt, seq, lt, data) for lt, pt, seq, data in block.get(topic, ()) if a <= pt < b)
-            self._data[port] = ([it[0] for it in items],
-                                [Sample(lt, seq, cls.from_bytes(data)) for pt, seq, lt, data in items])
-        self._pos = {p: 0 for p in self._data}
-        self._block = (a, b)
+            self._cursors.append([port, [it[0] for it in items],
+                                  [Sample(lt, seq, from_bytes(data)) for pt, seq, lt, data in items], 0])
+        self._lo, self._hi = a, b
 
     def step(self, now: int, inputs: Any) -> dict[str, Sample]:
         p = self.params
@@ -101,20 +100,24 @@ class Player(Component):
         return self._step(now)
 
     def _step(self, now: int) -> dict[str, Sample]:
-        jumped = self._last_now is None or now != self._last_now + self.period_ns
-        self._last_now = now
-        if self._block is None or not (self._block[0] <= now < self._block[1]) or jumped:
-            if self._block is None or not (self._block[0] <= now < self._block[1]):
+        """The samples published at ``now`` (at most one a port): the next of each cursor, unless
+        the time jumped (a seek, a loop, the start) or left the block."""
+        if now != self._expect or not self._lo <= now < self._hi:
+            if not self._lo <= now < self._hi:
                 self._load(now)
-            self._pos = {p: bisect.bisect_left(pts, now) for p, (pts, _) in self._data.items()}
+            for c in self._cursors:
+                c[3] = bisect.bisect_left(c[1], now)
+        self._expect = now + self.period_ns
         out = {}
-        for port, (pts, samples) in self._data.items():
-            i = j = self._pos[port]
-            while j < len(pts) and pts[j] <= now:     # at most one per port and tick
+        for c in self._cursors:
+            i = j = c[3]
+            pts = c[1]
+            n = len(pts)
+            while j < n and pts[j] <= now:     # at most one a port and tick
                 j += 1
             if j > i:
-                out[port] = samples[j - 1]
-            self._pos[port] = j
+                out[c[0]] = c[2][j - 1]
+                c[3] = j
         return out
 
 
