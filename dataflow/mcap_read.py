@@ -248,7 +248,12 @@ def fast_messages(path: str | pathlib.Path, topics: list[str] | None = None, sta
                 continue
             if ci.message_index_offsets and not any(c in want for c in ci.message_index_offsets):
                 continue
+            # a few of the chunk's channels: only their records, at their message index's offsets
+            offsets = (_indexed_offsets(f, ci, want) if topics is not None
+                       and len(want) < len(ci.message_index_offsets) else None)
             buf = _read_chunk(f, path, ci)
+            if offsets is not None and _indexed_records(buf, offsets, want, lo, hi, out):
+                continue
             pos, n = 0, len(buf)
             try:
                 while pos < n:
@@ -262,6 +267,30 @@ def fast_messages(path: str | pathlib.Path, topics: list[str] | None = None, sta
             except struct.error:
                 raise _overrun(path, ci) from None
     return out
+
+
+def _indexed_records(buf: bytes, offsets: dict, want: dict, lo: int, hi: int, out: dict) -> bool:
+    """Append to ``out`` the messages at ``offsets`` ({channel id: offsets ascending}) of the
+    chunk's records ``buf`` with lo <= log_time < hi; False (nothing appended) when an offset does
+    not point at a message of its channel, so the caller walks the chunk instead."""
+    unpack_rec, unpack_msg, n = RECORD.unpack_from, MESSAGE.unpack_from, len(buf)
+    got = []
+    try:
+        for cid, offs in offsets.items():
+            part = []
+            for pos in offs.tolist():
+                op, length = unpack_rec(buf, pos)
+                c, seq, lt, pt = unpack_msg(buf, pos + 9)
+                if op != 0x05 or c != cid or pos + 9 + length > n:
+                    return False
+                if lo <= lt < hi:
+                    part.append((lt, pt, seq, buf[pos + 31: pos + 9 + length]))
+            got.append((want[cid], part))
+    except struct.error:
+        return False
+    for topic, part in got:
+        out[topic] += part
+    return True
 
 
 def message_arrays(path: str | pathlib.Path, sizes: dict[str, int]) -> dict[str, tuple[Any, Any]] | None:

@@ -71,6 +71,9 @@ class Player(Component):
 
     def setup(self) -> None:
         self._topics = {t: p for p, t in self.params.topics.items()}
+        # the players of a process read a block once for all of them, only their topics
+        self._wanted = _WANTED.setdefault(str(self.params.log), set())
+        self._wanted.update(self.params.topics.values())
         self._types = {p: self.outputs_spec[p].type for p in self.params.topics}
         self.reset()
 
@@ -82,7 +85,7 @@ class Player(Component):
     def _load(self, now: int) -> None:
         """Samples published in [now, now + BLOCK_NS), one cursor a port."""
         a, b = now, now + self.BLOCK_NS
-        block = _block(self.params.log, a - self.MAX_LATENCY_NS, b)
+        block = _block(self.params.log, a - self.MAX_LATENCY_NS, b, self._wanted)
         self._cursors = []
         for port, topic in self.params.topics.items():
             from_bytes = self._types[port].from_bytes
@@ -122,17 +125,19 @@ class Player(Component):
 
 
 _BLOCKS: dict = {}
+_WANTED: dict[str, set[str]] = {}   # log -> the topics its players in this process replay
 
 
-def _block(log: pathlib.Path, start: int, end: int) -> dict:
-    """The messages of every topic in a window of log time, shared by the players of a process
-    (one read of the file per block, not one per player)."""
-    key = (str(log), start, end)
+def _block(log: pathlib.Path, start: int, end: int, topics: set[str]) -> dict:
+    """The messages of ``topics`` in a window of log time, shared by the players of a process
+    (one read of the file per block, not one per player); a log rewritten since is read again."""
+    st = log.stat()
+    key = (str(log), st.st_mtime_ns, st.st_size, start, end, frozenset(topics))
     got = _BLOCKS.get(key)
     if got is None:
         if len(_BLOCKS) >= 4:
             _BLOCKS.clear()
-        got = _BLOCKS[key] = fast_messages(log, None, start, end)
+        got = _BLOCKS[key] = fast_messages(log, sorted(topics), start, end)
     return got
 
 
