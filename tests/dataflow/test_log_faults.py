@@ -219,6 +219,42 @@ def test_load_signals_reads_indexed_topics_as_arrays_the_same_as_record_by_recor
     assert list(walk["t/trio"][1]["b"][:3]) == [499, 498, 497]
 
 
+def _three_topic_log(path):
+    with open(path, "wb") as f:
+        w = McapWriter(f, chunk_size=2048, profile="ros2")      # many chunks, every topic in each
+        sid = w.register_schema(Num.schema_name, "ros2msg", Num.schema_text.encode())
+        cs = [w.register_channel(t, "cdr", sid) for t in ("a/x", "b/y", "c/z")]
+        for k in range(600):
+            for i, c in enumerate(cs):
+                if i != 1 or k % 3 == 0:                        # b/y at a third of the rate
+                    w.add_message(c, k * 1_000_000 + i, _num(k + i / 10), k * 1_000_000, k)
+        w.finish()
+
+
+def test_reading_some_topics_by_the_chunks_message_indexes_gives_the_walks_messages(tmp_path, monkeypatch):
+    """A few topics of a log (what a replay's players read) come from the message indexes'
+    offsets; the same messages, in the same order, as the walk of every record; an index that
+    does not point at its channel's messages sends the chunk back to the walk."""
+    import dataflow.mcap_read as R
+    path = tmp_path / "three.mcap"
+    _three_topic_log(path)
+    taken = []
+    indexed = R._indexed_records
+    monkeypatch.setattr(R, "_indexed_records", lambda *a: taken.append(indexed(*a)) or taken[-1])
+    some = fast_messages(path, ["a/x", "b/y"], 100_000_000, 400_000_000)
+    assert taken and all(taken)                      # the indexed path, in every chunk it read
+    every = fast_messages(path, None, 100_000_000, 400_000_000)   # all topics: the walk
+    assert some == {t: every[t] for t in ("a/x", "b/y")}
+    assert len(some["a/x"]) == 300 and len(some["b/y"]) == 100
+    assert some["b/y"][0] == (102_000_001, 102_000_000, 102, _num(102.1))
+    real = R._indexed_offsets
+    monkeypatch.setattr(R, "_indexed_offsets",
+                        lambda *a: {cid: offs + 1 for cid, offs in real(*a).items()})   # an index that lies
+    taken.clear()
+    assert fast_messages(path, ["a/x", "b/y"], 100_000_000, 400_000_000) == some
+    assert taken and not any(taken)
+
+
 def test_compare_names_a_message_of_the_wrong_size(tmp_path, capsys):
     a, b = tmp_path / "a.mcap", tmp_path / "long.mcap"
     _trio_log(a, 0)
