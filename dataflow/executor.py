@@ -353,9 +353,11 @@ class Executor:
     @property
     def progress(self) -> int:
         """The last tick every node of this process has completed (-1 before tick 0)."""
-        if not self.nodes:
-            return self.n_ticks - 1
-        return min(min(n.next_tick, self.n_ticks) for n in self.nodes) - 1
+        m = self.n_ticks          # (a loop, not min() over a generator: it runs after every hop)
+        for n in self.nodes:
+            if n.next_tick < m:
+                m = n.next_tick
+        return m - 1
 
     @property
     def done(self) -> bool:
