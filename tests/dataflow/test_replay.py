@@ -127,6 +127,24 @@ def _altered_copy(src, dst, topic, at_index, delta):
         w.finish()
 
 
+def test_a_log_rewritten_at_the_same_path_is_replayed_anew_in_the_same_process(demo_log, tmp_path):
+    """The players' blocks are cached per process (a campaign replays many cases in one): a log
+    replaced at the same path (same window, same topics) must not replay the old one's samples."""
+    import os
+    DEMO = ROOT / "graphs" / "demo.yaml"
+    log = tmp_path / "same.mcap"
+    _altered_copy(demo_log, log, "setpoint/r", 0, 0.0)
+    first = tmp_path / "first.mcap"
+    assert run_single(replay_graph(log, through=DEMO, replace=["setpoint"]), record_path=first, progress=False).status == "completed"
+    st = log.stat()
+    _altered_copy(demo_log, log, "setpoint/r", 3, 5.0)      # another value at the 4th sample
+    os.utime(log, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))   # (a coarse clock: force a new mtime)
+    second = tmp_path / "second.mcap"
+    assert run_single(replay_graph(log, through=DEMO, replace=["setpoint"]), record_path=second, progress=False).status == "completed"
+    diff = {d.signal: d for d in compare_logs(first, second)}["setpoint/r.value"]
+    assert diff.max_abs == 5.0
+
+
 def test_compare_names_the_altered_field_and_its_first_divergence(demo_log, tmp_path, capsys):
     alt = tmp_path / "alt.mcap"
     _altered_copy(demo_log, alt, "plant/y", 300, 1e-6)
