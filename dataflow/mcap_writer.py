@@ -250,7 +250,7 @@ class McapWriter:
         self._submit(self._write_chunk, *job)
 
     def _write_chunk(self, buf: bytearray, index: dict[int, list[int]], c0: int, c1: int) -> None:
-        raw = bytes(buf)
+        raw = buf       # (no copy: the caller builds the next chunk in a new bytearray)
         data = self._compress(raw) if self._compress else raw
         body = (_U64.pack(c0) + _U64.pack(c1) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
                 + _str(self.compression) + _U64.pack(len(data)))
