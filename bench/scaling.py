@@ -171,13 +171,22 @@ def grid(quick: bool) -> list[Case]:
 # ---------------------------------------------------------------- running one graph, watching its workers
 
 def _status(pid: int) -> dict[str, int]:
-    """VmHWM and VmPeak [kB] of a process (empty once it is gone)."""
+    """VmHWM and VmPeak [kB] of a process, and now its Pss (resident pages, a page shared by n
+    processes counted 1/n) and Uss (its private pages) [kB]; empty once it is gone."""
     out = {}
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
                 if line.startswith(("VmHWM:", "VmPeak:")):
                     out[line.split(":")[0]] = int(line.split()[1])
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            uss = 0
+            for line in f:
+                if line.startswith("Pss:"):
+                    out["Pss"] = int(line.split()[1])
+                elif line.startswith(("Private_Clean:", "Private_Dirty:")):
+                    uss += int(line.split()[1])
+            out["Uss"] = uss
     except OSError:
         pass
     return out
@@ -213,6 +222,8 @@ class Ran:
     processes: int
     rss_mb: dict          # process name -> peak RSS [MB] ("run": the run's own process)
     vmpeak_mb: dict
+    pss_mb: dict = dataclasses.field(default_factory=dict)   # peak proportional set size [MB]
+    uss_mb: dict = dataclasses.field(default_factory=dict)   # peak private (unique) set size [MB]
 
 
 def run_graph(args: list[str], workers: int, timeout: float = TIMEOUT_S, pin: bool = False) -> Ran:
@@ -265,7 +276,9 @@ def run_graph(args: list[str], workers: int, timeout: float = TIMEOUT_S, pin: bo
     e = M.end_line(stdout)
     rss = {names.get(pid, str(pid)): v.get("VmHWM", 0) / 1024 for pid, v in peak.items()}
     vm = {names.get(pid, str(pid)): v.get("VmPeak", 0) / 1024 for pid, v in peak.items()}
-    return Ran(e.ticks, e.wall_s, e.processes, rss, vm)
+    pss = {names.get(pid, str(pid)): v.get("Pss", 0) / 1024 for pid, v in peak.items()}
+    uss = {names.get(pid, str(pid)): v.get("Uss", 0) / 1024 for pid, v in peak.items()}
+    return Ran(e.ticks, e.wall_s, e.processes, rss, vm, pss, uss)
 
 
 @dataclasses.dataclass
@@ -564,6 +577,10 @@ def sil_workers(scratch: pathlib.Path, duration_s: float) -> dict:
         r = run_graph(["graphs/sil.yaml", "--duration", f"{duration_s:g}s", *rec], workers=2)
         out[label] = {k: round(v, 1) for k, v in sorted(r.rss_mb.items())}
         out[label + "_vmpeak"] = {k: round(v, 1) for k, v in sorted(r.vmpeak_mb.items())}
+        # RSS counts the pages the workers share (numba's LLVM, numpy's and zenoh's libraries)
+        # in each of them; PSS splits them, USS leaves them out
+        out[label + "_pss"] = {k: round(v, 1) for k, v in sorted(r.pss_mb.items())}
+        out[label + "_uss"] = {k: round(v, 1) for k, v in sorted(r.uss_mb.items())}
     return out
 
 
@@ -859,6 +876,8 @@ def main(argv: list[str] | None = None) -> int:
     if sil_rec:
         derived["sil_worker_rss_mb"] = sil_rec
         derived["sil_worker_rss_mb_max"] = max(sil_rec.values())
+        derived["sil_worker_pss_mb"] = {k: v for k, v in (sil.get("record_pss") or {}).items() if k != "run"}
+        derived["sil_worker_uss_mb"] = {k: v for k, v in (sil.get("record_uss") or {}).items() if k != "run"}
     print_table(results)
     print()
     print(f"(a) runtime overhead a component a tick, --processes single, K=1: "
@@ -884,7 +903,8 @@ def main(argv: list[str] | None = None) -> int:
               f"for n >= 10), n={x['n_max']} at "
               f"{x['last_over_small_line']:.2f}x the small-n line{'  KNEE' if x['knee'] else ''}")
     print(f"(d) peak RSS: SIL workers {sil.get('record')} MB recording, {sil.get('norecord')} without "
-          f"(target <= {TARGETS['sil_worker_rss_mb']:g} each); one worker: "
+          f"(target <= {TARGETS['sil_worker_rss_mb']:g} each; peak PSS {sil.get('record_pss')}, peak USS "
+          f"{sil.get('record_uss')} MB recording: the pages they share counted once / not at all); one worker: "
           f"{derived.get('worker_rss_mb_n1', '?')} MB with 1 trivial component, "
           f"{derived.get('worker_rss_mb_n200', derived.get('worker_rss_mb_n50', '?'))} MB with the most; "
           f"{derived.get('trivial_component_rss_mb', '?')} MB a trivial component (target <= 1); "
