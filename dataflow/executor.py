@@ -142,16 +142,15 @@ class Node:
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance.
 
-        The hot path of every run: :meth:`InBuffer.take` is inlined (``latest`` and
-        ``trigger`` inputs keep only the newest sample, without a list), and the step's
-        :class:`Inputs` takes the dict built here as its namespace (no copy).  The dict holds
-        the ports in the component's input order (the recorder writes in that order)."""
+        The hot path of every run: :meth:`InBuffer.take` is inlined (``latest`` and ``trigger``
+        inputs keep only the newest sample, without a list); the step's :class:`Inputs` takes the
+        dict built here, in the component's input order (the recorder's), as its namespace."""
         k = self.next_tick
         if self.rebases and k >= self.rebases[0][0]:
             self.start_ns = self.rebases.pop(0)[1]
         now = self.start_ns + k * self.tick_ns
         values: dict[str, Any] = {}
-        new: list[str] | None = None
+        new: list[str] = []
         for b in self.inputs:
             q = b.queue
             held = b.policy in _HOLDS
@@ -180,10 +179,7 @@ class Node:
                             self._apply_event(k, now, b.event)
                         continue
                     if got:
-                        if new is None:
-                            new = [b.port]
-                        else:
-                            new.append(b.port)
+                        new.append(b.port)
                     if held:
                         values[b.port] = b.held
                     elif b.policy == "fifo":
@@ -199,7 +195,7 @@ class Node:
                 values[b.port] = []
         run = True
         if self.triggers:
-            run = new is not None and any(b.port in new for b in self.triggers)
+            run = any(b.port in new for b in self.triggers)
         if run and self.syncs:
             matched = _match(self.syncs)
             if matched is None:
