@@ -279,6 +279,8 @@ def _indexed_records(buf: bytes, offsets: dict, want: dict, lo: int, hi: int, ou
         for cid, offs in offsets.items():
             part = []
             for pos in offs.tolist():
+                if pos < 0:                 # (unpack_from would read from the end)
+                    return False
                 op, length = unpack_rec(buf, pos)
                 c, seq, lt, pt = unpack_msg(buf, pos + 9)
                 if op != 0x05 or c != cid or pos + 9 + length > n:
