@@ -147,6 +147,7 @@ class Observer(Component):
         self._idx = np.array(idx, dtype=np.intp)
         self._std = np.array(std)
         self._noisy = bool(idx)
+        self._drifts = bool(self._drift.any())   # (known here: ndarray.any() a tick cost ~6 % of a SIL tick)
         self._imu = pr.accelerometer == "specific_force"
 
     def reset(self) -> None:
@@ -180,7 +181,7 @@ class Observer(Component):
         s = inputs.truth
         pr = self.params
         measured = None if s is None else (s.t, self._measure(s.value))
-        if self._drift.any():
+        if self._drifts:
             self._drifted += self._drift
             self._drifting = True
         if pr.latency or self._line:
