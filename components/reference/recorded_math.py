@@ -19,6 +19,7 @@ differences when ``deriv_window`` < 5.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -81,6 +82,7 @@ class ReferenceTrajectory:
         # one (n, signals) array: one interpolation weight for all signals (built here, not on
         # the first tick: a realtime run's tick 0 would pay its milliseconds)
         self._table = np.column_stack([getattr(self, n) for n in _SIGNALS])
+        self._times = self.t.tolist()   # (bisect on floats: numpy's searchsorted wrapper was ~2 % of a SIL tick)
 
     def at(self, t: float) -> dict[str, float]:
         """Values at time t [s] (linear interpolation; held at the ends; 'valid' says which)."""
@@ -92,7 +94,7 @@ class ReferenceTrajectory:
         elif t >= tt[-1]:
             row = table[-1]
         else:
-            i = int(np.searchsorted(tt, t, side="right")) - 1
+            i = bisect.bisect_right(self._times, t) - 1   # = searchsorted(tt, t, side="right") - 1
             i = min(max(i, 0), n - 2)
             w = (t - tt[i]) / (tt[i + 1] - tt[i])
             row = table[i] if w == 0.0 else table[i] + w * (table[i + 1] - table[i])
