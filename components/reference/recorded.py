@@ -89,7 +89,7 @@ class RecordedReference(Component):
         return traj
 
     def step(self, now, inputs):
-        out = {"target": Reference(**self.traj.at(now * 1e-9 - self.params.time_offset))}
+        out = {"target": self.traj.message_at(now * 1e-9 - self.params.time_offset)}
         if now >= self._next_path:
             out["path"] = self._path.at(now)
             period = int(round(self.params.path_period * 1e9))

@@ -86,6 +86,19 @@ class ReferenceTrajectory:
 
     def at(self, t: float) -> dict[str, float]:
         """Values at time t [s] (linear interpolation; held at the ends; 'valid' says which)."""
+        row, valid = self._row(t)
+        out = dict(zip(_SIGNALS, row))
+        out["valid"] = valid
+        return out
+
+    def message_at(self, t: float) -> Reference:
+        """:meth:`at` as a :class:`Reference` (a component's tick: no dict of 22 values)."""
+        row, valid = self._row(t)
+        row.append(valid)
+        return Reference.from_values(row)
+
+    def _row(self, t: float) -> tuple[list[float], bool]:
+        """The signals at t [s], in :data:`_SIGNALS` order, and whether t is inside the recording."""
         table = self._table
         tt = self.t
         n = len(tt)
@@ -98,9 +111,7 @@ class ReferenceTrajectory:
             i = min(max(i, 0), n - 2)
             w = (t - tt[i]) / (tt[i + 1] - tt[i])
             row = table[i] if w == 0.0 else table[i] + w * (table[i + 1] - table[i])
-        out = dict(zip(_SIGNALS, row.tolist()))
-        out["valid"] = bool(tt[0] <= t <= tt[-1])
-        return out
+        return row.tolist(), bool(tt[0] <= t <= tt[-1])
 
 
 def rebuild_reference(t, vx, ay, *, x0: float = 0.0, y0: float = 0.0, psi0: float = 0.0,

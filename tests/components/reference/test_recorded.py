@@ -83,6 +83,17 @@ def test_at_interpolates_and_flags_the_ends():
     assert msg.v == pytest.approx(10.25) and msg.valid
 
 
+def test_the_message_at_a_time_is_the_values_at_that_time_bit_for_bit():
+    """The component's tick builds the Reference straight from the interpolated row: the same
+    bytes as Reference(**at(t)), before, at and after the knots and outside the recording."""
+    t = np.arange(0.0, 1.0, TS)
+    ref = rebuild_reference(t, 10.0 + t * t, 0.3 * np.sin(t))
+    for when in (-1.0, 0.0, TS, 0.5025, 0.25 + TS / 3, t[-1], t[-1] + 1e-9, 5.0):
+        msg = ref.message_at(when)
+        assert msg.to_bytes() == Reference(**ref.at(when)).to_bytes()
+        assert msg.valid == (0.0 <= when <= t[-1])
+
+
 def test_bad_inputs():
     with pytest.raises(ValueError):
         rebuild_reference([0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
