@@ -107,8 +107,6 @@ class McapWriter:
         self._t1 = 0
         self._buf = bytearray()
         self._index: dict[int, list[int]] = {}
-        self._c0: int | None = None
-        self._c1 = 0
         self._crc = 0
         self._finished = False
         self.background = background
@@ -217,10 +215,6 @@ class McapWriter:
         idx.append(len(buf))
         buf += _MSG.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, publish_time)
         buf += data
-        if self._c0 is None or log_time < self._c0:
-            self._c0 = log_time
-        if log_time > self._c1:
-            self._c1 = log_time
         if len(buf) >= self.chunk_size:
             self._flush_chunk()
 
@@ -240,17 +234,20 @@ class McapWriter:
         buf = self._buf
         if not buf:
             return
-        job = (buf, self._index, self._c0 or 0, self._c1)
+        job = (buf, self._index)
         self._buf = bytearray()
         self._index = {}
-        self._c0, self._c1 = None, 0
         self._flush_at = _NEVER
         if self.background and self._thread is None and not self._finished:
             self._start_thread()      # the set-up is written: from the first chunk on, off the caller
         self._submit(self._write_chunk, *job)
 
-    def _write_chunk(self, buf: bytearray, index: dict[int, list[int]], c0: int, c1: int) -> None:
+    def _write_chunk(self, buf: bytearray, index: dict[int, list[int]]) -> None:
         raw = buf       # (no copy: the caller builds the next chunk in a new bytearray)
+        # the chunk's first and last log time, from its index (log time, offset, log time, ...):
+        # here, once a chunk (and off the tick's path with a writer thread), not per message
+        c0 = min(min(entries[0::2]) for entries in index.values())
+        c1 = max(max(entries[0::2]) for entries in index.values())
         data = self._compress(raw) if self._compress else raw
         body = (_U64.pack(c0) + _U64.pack(c1) + _U64.pack(len(raw)) + _U32.pack(zlib.crc32(raw))
                 + _str(self.compression) + _U64.pack(len(data)))
