@@ -25,6 +25,8 @@ import subprocess
 import sys
 import tempfile
 
+from measures import PINGPONG   # the ping-pong graph bench/run.py's pingpong runs
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 PATCHES = [  # (anchor in dataflow/worker.py, what replaces it)
@@ -63,15 +65,6 @@ def _dump():
     ("""    os._exit(code)""", """    _dump()
     os._exit(code)"""),
 ]
-
-GRAPH = """\
-name: pingpong
-clock: {{period: 1ms, duration: {ticks}ms, mode: sim, window: 256}}
-record: false
-components:
-  ping: {{type: bench.loop_kit:Ping, inputs: {{back: {{from: pong/out, delay: 1}}}}}}
-  pong: {{type: bench.loop_kit:Pong, inputs: {{inp: ping/out}}}}
-"""
 
 SEGMENTS = ("lock+to_bytes", "deliver", "sweep_to_put", "put", "after_put", "wait_for_peer")
 
@@ -137,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         tmp = pathlib.Path(d)
         tree = traced_copy(a.tree.resolve(), tmp)
         graph = tmp / "pingpong.yaml"
-        graph.write_text(GRAPH.format(ticks=a.ticks))
+        graph.write_text(PINGPONG.format(ticks=a.ticks))
         for r in range(a.runs):
             out = tmp / f"run{r}"
             out.mkdir()
