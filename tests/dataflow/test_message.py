@@ -106,6 +106,21 @@ def test_from_bytes_rejects_wrong_size_and_header():
         Pair.from_bytes(b"\xff" * 20)
 
 
+def test_from_bytes_keeps_bytes_as_they_are_and_copies_any_other_buffer():
+    """The fast path (exactly to_bytes's bytes) holds the caller's object; a bytearray or a
+    memoryview is copied into bytes, so changing the buffer later does not change the message."""
+    m = Pair(a=1.25, b=-7)
+    raw = m.to_bytes()
+    assert Pair.from_bytes(raw).to_bytes() is raw
+    for buf in (bytearray(raw), memoryview(bytearray(raw))):
+        got = Pair.from_bytes(buf)
+        assert type(got.to_bytes()) is bytes and got == m
+        buf[4:12] = bytes(8)                     # the caller reuses its buffer
+        assert got == m and got.a == 1.25
+    with pytest.raises(ValueError, match="expected 20 bytes"):
+        Pair.from_bytes(memoryview(raw)[:12])
+
+
 def test_unsupported_field_type_is_rejected_at_definition():
     with pytest.raises(TypeError, match="not supported"):
         class Bad(Message):
