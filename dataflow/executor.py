@@ -247,6 +247,9 @@ class Node:
                 if out.remote is not None:   # a marker: far below any payload limit
                     out.remote(k, None)
             return
+        if type(result) is not dict and not isinstance(result, dict):
+            raise StepError(self.name, k, now, f"step returned {type(result).__name__}; expected a dict "
+                            f"{{output port: message}} or None (outputs: {', '.join(self.outputs) or 'none'})")
         if not self._out_names.issuperset(result):
             extra = set(result) - self.outputs.keys()
             raise StepError(self.name, k, now, f"step returned unknown output port(s) {sorted(extra)}"

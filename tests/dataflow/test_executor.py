@@ -92,6 +92,20 @@ def test_wrong_output_type_is_an_error_naming_the_port():
         Harness(WrongOutput, name="w").step()
 
 
+def test_a_step_that_returns_a_message_instead_of_a_dict_is_an_error_naming_the_component():
+    from dataflow import Component, Output
+    from dataflow.executor import StepError
+
+    class Bare(Component):
+        y = Output(Num)
+
+        def step(self, now, inputs):
+            return Num(v=1.0)
+    with pytest.raises(StepError, match=r"component 'b' failed at tick 0 \(t=0.000 s\): step returned Num; "
+                                        r"expected a dict \{output port: message\} or None \(outputs: y\)"):
+        Harness(Bare, name="b").step()
+
+
 def _run(text, **kw):
     g = parse_graph(textwrap.dedent(text), file="t.yaml")
     return run_single(g, progress=False, **kw)
