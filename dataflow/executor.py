@@ -71,17 +71,6 @@ class InBuffer:
         self.queue.append((tick, sample))
         self.received = tick
 
-    def take(self, tick: int) -> list[Sample]:
-        """Pop and return the samples that belong to steps up to ``tick``."""
-        req = self.required(tick)
-        q = self.queue
-        out = []
-        while q and q[0][0] <= req:
-            s = q.popleft()[1]
-            if s is not None:
-                out.append(s)
-        return out
-
 
 class OutPort:
     """One output port: its consumers in this process, and an optional remote sink."""
@@ -142,9 +131,10 @@ class Node:
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance.
 
-        The hot path of every run: :meth:`InBuffer.take` is inlined (``latest`` and ``trigger``
-        inputs keep only the newest sample, without a list); the step's :class:`Inputs` takes the
-        dict built here, in the component's input order (the recorder's), as its namespace."""
+        The hot path of every run: each input pops its entries up to :meth:`InBuffer.required`
+        (``latest`` and ``trigger`` keep only the newest sample, without a list); the step's
+        :class:`Inputs` takes the dict built here, in the component's input order (the
+        recorder's), as its namespace."""
         k = self.next_tick
         if self.rebases and k >= self.rebases[0][0]:
             self.start_ns = self.rebases.pop(0)[1]
@@ -344,10 +334,6 @@ class Executor:
     def remote_topics(self) -> list[str]:
         local = {o.topic for n in self.nodes for o in n.out_list}
         return sorted(t for t in self.by_topic if t not in local)
-
-    def deliver(self, topic: str, tick: int, sample: Sample | None) -> None:
-        for b in self.by_topic.get(topic, ()):
-            b.push(tick, sample)
 
     @property
     def progress(self) -> int:
