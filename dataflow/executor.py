@@ -131,10 +131,9 @@ class Node:
     def run_tick(self) -> None:
         """Gather the inputs of ``next_tick``, step (or not, by policy), publish, advance.
 
-        The hot path of every run: each input pops its entries up to :meth:`InBuffer.required`
-        (``latest`` and ``trigger`` keep only the newest sample, without a list); the step's
-        :class:`Inputs` takes the dict built here, in the component's input order (the
-        recorder's), as its namespace."""
+        The hot path: each input pops its entries up to :meth:`InBuffer.required` (``latest`` and
+        ``trigger`` keep the newest sample, no list); the step's :class:`Inputs` takes the dict
+        built here, in the component's input order (the recorder's), as its namespace."""
         k = self.next_tick
         if self.rebases and k >= self.rebases[0][0]:
             self.start_ns = self.rebases.pop(0)[1]
