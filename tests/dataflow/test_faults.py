@@ -213,23 +213,30 @@ def test_a_killed_or_stopped_worker_ends_the_run_at_once_naming_it(tmp_path, how
         assert read_metadata(log)["dataflow.summary"]["status"] == "failed"
 
 
-@pytest.mark.parametrize("mode", ["single", "multi"])
-def test_a_disk_that_fills_up_ends_the_run_naming_the_recorder_and_the_log_recovers(tmp_path, mode):
+def _run_on_a_small_disk(tmp_path, args: str, size: str) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """``dataflow run ARGS --record small/x.mcap`` on a tmpfs of ``size`` (a private mount
+    namespace), then ``dataflow recover`` of its log into tmp_path/r.mcap; the run's error lines.
+    Skips where unshare(1) or the mount is not allowed."""
     if shutil.which("unshare") is None:
         pytest.skip("no unshare(1)")
-    g = tmp_path / "long.yaml"
-    g.write_text(faulty("none", "raise", "600s").replace('process: rec}', 'process: rec, chunk_size: 4096}'))
     mnt = tmp_path / "small"
     mnt.mkdir()
-    run = f"{sys.executable} -m dataflow run {g} --record {mnt}/x.mcap --processes {mode}"
+    run = f"{sys.executable} -m dataflow run {args} --record {mnt}/x.mcap"
     rec = f"{sys.executable} -m dataflow recover {mnt}/x.mcap {tmp_path}/r.mcap"
-    script = f"mount -t tmpfs -o size=700k tmpfs {mnt} || exit 99; {run}; echo rc=$?; {rec}"
+    script = f"mount -t tmpfs -o size={size} tmpfs {mnt} || exit 99; {run}; echo rc=$?; {rec}"
     p = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=180,
                        cwd=tmp_path, env=ENV)
     if p.returncode == 99 or "unshare failed" in p.stderr:
         pytest.skip(f"cannot mount a tmpfs in a private mount namespace here: {p.stderr.strip()}")
+    return p, [ln for ln in p.stderr.splitlines() if ln.startswith("error: run ")]
+
+
+@pytest.mark.parametrize("mode", ["single", "multi"])
+def test_a_disk_that_fills_up_ends_the_run_naming_the_recorder_and_the_log_recovers(tmp_path, mode):
+    g = tmp_path / "long.yaml"
+    g.write_text(faulty("none", "raise", "600s").replace('process: rec}', 'process: rec, chunk_size: 4096}'))
+    p, line = _run_on_a_small_disk(tmp_path, f"{g} --processes {mode}", "700k")
     assert "rc=1" in p.stdout, (p.stdout, p.stderr)
-    line = [ln for ln in p.stderr.splitlines() if ln.startswith("error: run ")]
     assert len(line) == 1, p.stderr
     assert re.search(r"failed: component 'recorder' failed at tick \d+ \(t=[\d.]+ s\): OSError: \[Errno 28\] "
                      r"No space left on device; \d+ ticks completed; log \S+x.mcap \(incomplete: `dataflow recover ",
@@ -243,20 +250,9 @@ def test_a_disk_that_fills_up_ends_the_run_naming_the_recorder_and_the_log_recov
 def test_a_disk_that_fills_up_in_realtime_fails_through_the_writer_thread_and_the_log_recovers(tmp_path, mode):
     """Realtime mode writes chunks on the recorder's writer thread: its ENOSPC still names the
     recorder at a tick, exits 1, and leaves a log that `dataflow recover` reads."""
-    if shutil.which("unshare") is None:
-        pytest.skip("no unshare(1)")
-    mnt = tmp_path / "small"
-    mnt.mkdir()
-    run = (f"{sys.executable} -m dataflow run {ROOT}/graphs/sil.yaml --mode realtime --speed 10 --duration 60s "
-           f"--record {mnt}/x.mcap --processes {mode}")
-    rec = f"{sys.executable} -m dataflow recover {mnt}/x.mcap {tmp_path}/r.mcap"
-    script = f"mount -t tmpfs -o size=200k tmpfs {mnt} || exit 99; {run}; echo rc=$?; {rec}"
-    p = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=180,
-                       cwd=tmp_path, env=ENV)
-    if p.returncode == 99 or "unshare failed" in p.stderr:
-        pytest.skip(f"cannot mount a tmpfs in a private mount namespace here: {p.stderr.strip()}")
+    p, line = _run_on_a_small_disk(
+        tmp_path, f"{ROOT}/graphs/sil.yaml --mode realtime --speed 10 --duration 60s --processes {mode}", "200k")
     assert "rc=1" in p.stdout, (p.stdout, p.stderr)
-    line = [ln for ln in p.stderr.splitlines() if ln.startswith("error: run ")]
     assert len(line) == 1, p.stderr
     assert re.search(r"failed: component 'recorder' failed at tick \d+ \(t=[\d.]+ s\): OSError: \[Errno 28\] "
                      r"No space left on device; \d+ ticks completed; log \S+x.mcap \(incomplete", line[0]), line[0]
