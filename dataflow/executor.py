@@ -42,7 +42,7 @@ class StepError(RuntimeError):
 class InBuffer:
     """One input port of one component: the queue of (producer tick, sample or None) entries."""
 
-    __slots__ = ("port", "topic", "policy", "tolerance", "delay", "src_period", "queue", "received",
+    __slots__ = ("port", "topic", "policy", "holds", "tolerance", "delay", "src_period", "queue", "received",
                  "held", "pending", "event")
 
     def __init__(self, port: str, topic: str, policy: str, *, delay: int = 0, src_period: int = 1,
@@ -50,6 +50,7 @@ class InBuffer:
         self.port = port
         self.topic = topic
         self.policy = policy
+        self.holds = policy in ("latest", "trigger")   # the step sees the newest sample, held
         self.tolerance = tolerance
         self.delay = delay
         self.src_period = src_period
@@ -142,7 +143,7 @@ class Node:
         new: list[str] = []
         for b in self.inputs:
             q = b.queue
-            held = b.policy in _HOLDS
+            held = b.holds
             if q:
                 j = k - b.delay   # (j < 0: req < 0, older than every tick)
                 req = j - j % b.src_period
@@ -274,7 +275,6 @@ class Node:
 _new_inputs = object.__new__
 _new_sample = tuple.__new__
 _NOTHING_NEW: frozenset = frozenset()
-_HOLDS = frozenset(("latest", "trigger"))   # the policies that see the newest sample, held
 
 
 def describe_exception(exc: BaseException) -> str:
