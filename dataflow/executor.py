@@ -43,7 +43,7 @@ class InBuffer:
     """One input port of one component: the queue of (producer tick, sample or None) entries."""
 
     __slots__ = ("port", "topic", "policy", "holds", "tolerance", "delay", "src_period", "queue", "received",
-                 "held", "pending", "event")
+                 "held", "pending", "event", "bit")
 
     def __init__(self, port: str, topic: str, policy: str, *, delay: int = 0, src_period: int = 1,
                  tolerance: int = 0):
@@ -59,6 +59,7 @@ class InBuffer:
         self.held: Sample | None = None
         self.pending: deque = deque()  # sync: samples not matched yet
         self.event = None              # an events: input: the changes it applies
+        self.bit = 0                   # its bit in the node's mask of inputs new this tick
 
     def required(self, tick: int) -> int:
         """The producer tick this input must have received before the consumer runs ``tick``."""
@@ -103,11 +104,13 @@ class Node:
             name: OutPort(name, o.type, f"{comp.name}/{name}") for name, o in comp.outputs_spec.items()}
         self.out_list = list(self.outputs.values())
         self._out_names = frozenset(self.outputs)
-        for b in inputs:             # an event's input applies its changes instead of feeding the step
+        for i, b in enumerate(inputs):   # an event's input applies its changes instead of feeding the step
             b.event = self.events.get(b.port)
+            b.bit = 1 << i
+        self._new_sets = _PortSets(b.port for b in inputs)
         self.next_tick = 0
         self.n_ticks = n_ticks
-        self.triggers = [b for b in inputs if b.policy == "trigger"]
+        self.trigger_mask = sum(b.bit for b in inputs if b.policy == "trigger")
         self.syncs = [b for b in inputs if b.policy == "sync"]
         self.steps = 0
         self.failed = False       # a node that raised never steps again (the run is ending)
@@ -140,7 +143,7 @@ class Node:
             self.start_ns = self.rebases.pop(0)[1]
         now = self.start_ns + k * self.tick_ns
         values: dict[str, Any] = {}
-        new: list[str] = []
+        new = 0   # the bits of the inputs that brought a sample
         for b in self.inputs:
             q = b.queue
             held = b.holds
@@ -169,7 +172,7 @@ class Node:
                             self._apply_event(k, now, b.event)
                         continue
                     if got:
-                        new.append(b.port)
+                        new |= b.bit
                     if held:
                         values[b.port] = b.held
                     elif b.policy == "fifo":
@@ -184,8 +187,8 @@ class Node:
             elif b.policy == "fifo":
                 values[b.port] = []
         run = True
-        if self.triggers:
-            run = any(b.port in new for b in self.triggers)
+        if self.trigger_mask:
+            run = new & self.trigger_mask
         if run and self.syncs:
             matched = _match(self.syncs)
             if matched is None:
@@ -195,7 +198,7 @@ class Node:
         result = None
         if run:
             inputs = _new_inputs(Inputs)
-            values["new"] = frozenset(new) if new else _NOTHING_NEW
+            values["new"] = self._new_sets[new]
             inputs.__dict__ = values
             try:
                 result = self.comp.step(now, inputs)
@@ -274,7 +277,23 @@ class Node:
 
 _new_inputs = object.__new__
 _new_sample = tuple.__new__
-_NOTHING_NEW: frozenset = frozenset()
+
+
+class _PortSets(dict):
+    """``inputs.new`` for a mask of input bits: the frozenset of those ports, built once a mask
+    (at most ``KEEP`` masks are kept: inputs that arrive in ever new combinations are rare)."""
+
+    KEEP = 1024
+
+    def __init__(self, ports: Any):
+        super().__init__()
+        self.ports = tuple(ports)
+
+    def __missing__(self, mask: int) -> frozenset:
+        got = frozenset(p for i, p in enumerate(self.ports) if mask >> i & 1)
+        if len(self) < self.KEEP:
+            self[mask] = got
+        return got
 
 
 def describe_exception(exc: BaseException) -> str:

@@ -39,6 +39,28 @@ def test_latest_holds_the_last_sample():
     assert [x[1].t for x in log] == [0, 0, 10_000_000]
 
 
+class Eleven(Component):
+    """Eleven inputs; logs which brought a sample."""
+
+    locals().update({f"i{j}": Input(Num) for j in range(11)})
+
+    def reset(self):
+        self.log = []
+
+    def step(self, now, inputs):
+        self.log.append(set(inputs.new))
+
+
+def test_new_names_the_ports_of_every_combination_even_past_the_kept_ones():
+    # 2,048 combinations of 11 inputs: more than the executor keeps built (1,024)
+    h = Harness(Eleven)
+    masks = [(m * 1237) % 2048 for m in range(2048)]   # every mask once, in a scrambled order
+    for m in masks + masks[:50]:                         # and some again, kept or not
+        h.step(**{f"i{j}": Num(v=float(m)) for j in range(11) if m >> j & 1})
+    want = [{f"i{j}" for j in range(11) if m >> j & 1} for m in masks + masks[:50]]
+    assert h.component.log == want
+
+
 def test_fifo_gets_every_sample_since_the_last_step():
     h = Harness(Seen, policies={"a": "fifo"})
     h.step(a=[Num(v=1.0), Num(v=2.0)])
