@@ -39,16 +39,13 @@ def test_latest_holds_the_last_sample():
     assert [x[1].t for x in log] == [0, 0, 10_000_000]
 
 
-class Eleven(Component):
-    """Eleven inputs; logs which brought a sample."""
+def _log_new(self, now, inputs):
+    self.log.append(set(inputs.new))
 
-    locals().update({f"i{j}": Input(Num) for j in range(11)})
 
-    def reset(self):
-        self.log = []
-
-    def step(self, now, inputs):
-        self.log.append(set(inputs.new))
+# eleven inputs i0..i10; its log says which brought a sample, step by step
+Eleven = type("Eleven", (Component,), {**{f"i{j}": Input(Num) for j in range(11)},
+                                       "reset": lambda self: setattr(self, "log", []), "step": _log_new})
 
 
 def test_new_names_the_ports_of_every_combination_even_past_the_kept_ones():
