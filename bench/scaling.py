@@ -24,7 +24,9 @@ Derived, in the same run:
 
 (a) ``overhead_x``: the slope of tick cost against n (--processes single, K = 1, least squares,
     one slope for both shapes, an intercept each), over a no-op Python method call timed with
-    ``timeit`` in this process (target <= 30).
+    ``timeit`` in this process at the start (target <= 30); ``overhead_x_paired``: the same slope
+    of each run's tick cost in no-op calls timed just before and after that run (the grid takes
+    10-15 minutes, and a reference timed once at its start drifts with the machine).
 (b) ``cross_sample_x``: the slope of tick cost against the samples a tick that cross processes
     (a sample put once and received by each other process that reads it counts once per
     receiving process), one slope over every multi-process run with an intercept per graph
@@ -290,19 +292,25 @@ class Result:
     worker_rss_mb: float      # the largest worker's peak RSS (single: the run's process)
     worker_vmpeak_mb: float
     rss_mb: dict
+    noop_ns: float = 0.0      # a no-op call timed beside this run (single-process cases; 0: not timed)
 
     def row(self) -> dict:
         c = self.case
         return {"shape": c.shape, "n": c.n, "processes": c.mode, "topics": c.k, "cross": c.cross,
                 "ticks": self.ticks, "wall_s": self.wall_s, "us_per_tick": round(self.us_per_tick, 3),
-                "worker_rss_mb": round(self.worker_rss_mb, 1), "worker_vmpeak_mb": round(self.worker_vmpeak_mb, 1)}
+                "worker_rss_mb": round(self.worker_rss_mb, 1), "worker_vmpeak_mb": round(self.worker_vmpeak_mb, 1),
+                "noop_ns": round(self.noop_ns, 2)}
 
 
 def run_case(case: Case, ticks: int, scratch: pathlib.Path) -> Result:
+    """One run of the case; a single-process one between two timings of the no-op call (the
+    reference of (a), paired with the run it divides rather than timed once at the start)."""
     g = scratch / f"{case.name}.yaml"
     g.write_text(case.graph(ticks))
     extra = ["--processes", "single"] if case.procs == 0 else []
+    before = noop_call_ns(repeats=3, number=200_000)["median"] if case.procs == 0 else 0.0
     r = run_graph([g, "--no-record", *extra], workers=case.procs, pin=case.pin)
+    noop = (before + noop_call_ns(repeats=3, number=200_000)["median"]) / 2 if case.procs == 0 else 0.0
     if r.ticks != ticks:
         raise M.BenchError(f"{case.name}: {r.ticks} of {ticks} ticks")
     if case.procs == 0:
@@ -313,7 +321,7 @@ def run_case(case: Case, ticks: int, scratch: pathlib.Path) -> Result:
             raise M.BenchError(f"{case.name}: saw {len(ws)} of {case.procs} worker processes")
         rss = max(ws.values())
         vm = max(v for k, v in r.vmpeak_mb.items() if k != "run")
-    return Result(case, r.ticks, r.wall_s, r.wall_s / r.ticks * 1e6, rss, vm, r.rss_mb)
+    return Result(case, r.ticks, r.wall_s, r.wall_s / r.ticks * 1e6, rss, vm, r.rss_mb, noop)
 
 
 class Sizer:
@@ -638,6 +646,11 @@ def derive(results: list[Result], noop: dict, bare: dict) -> dict:
             sfx = tag + ("" if k == 1 else f"_k{k}")
             d["overhead_ns_per_component" + sfx] = round(slope, 1)
             d["overhead_x" + sfx] = round(slope / noop_ns, 1)
+            # paired: each run's tick in no-op calls timed beside it, then the slope of that
+            paired = [(r.case.shape, r.case.n, r.us_per_tick * 1e3 / r.noop_ns) for r in results
+                      if r.case.procs == procs and r.case.k == k and not r.case.pin and r.noop_ns > 0]
+            if len(paired) == len(pts):
+                d["overhead_x_paired" + sfx] = round(common_slope(paired)[0], 1)
             for shape in SHAPES:
                 sp = [(x, y) for s, x, y in pts if s == shape]
                 if len(sp) >= 2:
@@ -716,7 +729,7 @@ def figure(results: list[Result], d: dict, sil: dict, path: pathlib.Path, title:
                        color=colors[k], label=f"{shape}, K={k}")
     a.set(xscale="log", yscale="log", xlabel="components", ylabel="wall time a tick [us]",
           title=f"--processes single (a: {d.get('overhead_ns_per_component', '?')} ns a component "
-                f"= {d.get('overhead_x', '?')}x a no-op call)")
+                f"= {d.get('overhead_x', '?')}x a no-op call, {d.get('overhead_x_paired', '?')}x paired)")
     a.legend(fontsize=7)
     # processes, K = 1
     a = ax[0][1]
@@ -812,7 +825,7 @@ def replot(json_path: pathlib.Path, out: pathlib.Path) -> int:
     """The figure again from a run's JSON line (the last line of its stdout, or a file of it)."""
     data = json.loads(json_path.read_text().strip().splitlines()[-1])
     results = [Result(_case_of(r), r["ticks"], r["wall_s"], r["us_per_tick"], r["worker_rss_mb"],
-                      r["worker_vmpeak_mb"], {}) for r in data["cases"]]
+                      r["worker_vmpeak_mb"], {}, r.get("noop_ns", 0.0)) for r in data["cases"]]
     # derived again from the cases (the same data; this file's way of deriving): printed as JSON
     noop = {"median": data["noop_call_ns"], "min": data["noop_call_ns_min"]}
     data.update(derive(results, noop, data["bare_zenoh"]))
@@ -882,8 +895,10 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"(a) runtime overhead a component a tick, --processes single, K=1: "
           f"{derived.get('overhead_ns_per_component', '?')} ns = {derived.get('overhead_x', '?')}x a no-op method "
-          f"call of {noop['median']:.1f} ns (target <= {TARGETS['overhead_x']:g}x); in one worker: "
-          f"{derived.get('overhead_ns_per_component_1worker', '?')} ns = {derived.get('overhead_x_1worker', '?')}x")
+          f"call of {noop['median']:.1f} ns timed at the start (target <= {TARGETS['overhead_x']:g}x); "
+          f"{derived.get('overhead_x_paired', '?')}x paired (each run over the no-op timed beside it); in one "
+          f"worker: {derived.get('overhead_ns_per_component_1worker', '?')} ns = "
+          f"{derived.get('overhead_x_1worker', '?')}x")
     for k in TOPICS[1:]:
         if f"overhead_x_k{k}" in derived:
             print(f"    K={k}: {derived[f'overhead_ns_per_component_k{k}']} ns a component "
