@@ -306,13 +306,38 @@ LATE = re.compile(r"p99\.9 release late ([\d.]+) ms, response ([\d.]+) ms")
 SIL_PERIOD_MS = 5.0
 
 
+# The floor of the realtime keys: a Python process that only sleeps to each 200 Hz release, as
+# the clock does (dataflow/clock.py: time.sleep of what is left), and notes how late it woke.
+# No dataflow import: every tree measures the same thing.
+SLEEP_FLOOR = """\
+import sys, time
+period, n = int(sys.argv[1]), int(sys.argv[2])
+t0 = time.monotonic_ns() + period
+late = []
+for k in range(n):
+    due = t0 + k * period
+    d = due - time.monotonic_ns()
+    if d > 0:
+        time.sleep(d / 1e9)
+    late.append(time.monotonic_ns() - due)
+late.sort()
+print(late[min(n - 1, int(0.999 * n))], sum(x > period for x in late))
+"""
+
+
 def realtime(tree, plan, scratch, shared):
     """sil.yaml in realtime mode at 200 Hz for ``realtime_s``, recording, single- and
     multi-process: its overruns, and the 99.9th percentile of how late the clock released a
     tick (and of a tick's response: release to completion) over the period.  A tree whose end
-    line does not give the percentiles (older than 004fd66) yields the overruns only."""
-    out = {}
+    line does not give the percentiles (older than 004fd66) yields the overruns only.  First the
+    floor (``_floor`` keys, :data:`SLEEP_FLOOR`): the same releases with no work at all, its
+    p99.9 lateness and the wake-ups later than a period (what would overrun whatever the work)."""
     tag = f"{plan.realtime_s:g}s"
+    n = round(plan.realtime_s * 1000 / SIL_PERIOD_MS)
+    floor = run_py(tree, ["-c", SLEEP_FLOOR, str(int(SIL_PERIOD_MS * 1e6)), str(n)], timeout=plan.realtime_s * 2 + 60)
+    late_ns, late_ticks = (int(x) for x in floor.stdout.split()[-2:])
+    out = {f"realtime_overruns_{tag}_floor": late_ticks,
+           "realtime_lateness_p999_ratio_floor": late_ns / 1e6 / SIL_PERIOD_MS}
     for procs in ("single", "multi"):
         done = run_py(tree, ["-m", "dataflow", "run", SIL, "--mode", "realtime", "--duration", tag,
                              "--processes", procs, "--record", str(scratch / f"rt_{procs}.mcap")],
@@ -409,5 +434,6 @@ MEASURES = (
     Measure("live", live, ("sil_realtime_factor_live", "live_overhead")),
     Measure("realtime", realtime, tuple(f"{k}_{p}" for p in ("single", "multi") for k in (
         "realtime_overruns_60s", "realtime_overruns_10s", "realtime_lateness_p999_ratio",
-        "realtime_response_p999_ratio")), by_default=False),
+        "realtime_response_p999_ratio")) + tuple(f"{k}_floor" for k in (
+        "realtime_overruns_60s", "realtime_overruns_10s", "realtime_lateness_p999_ratio")), by_default=False),
 )

@@ -6,7 +6,7 @@
     python bench/run.py --baseline HEAD --quick      # A/A: how far apart identical code lands here
     python bench/run.py                              # the working tree alone (3 repeats)
     python bench/run.py --only campaign              # campaign throughput and efficiency (bench/campaign.py)
-    python bench/run.py --only realtime              # 60 s realtime SIL runs: overruns, lateness (not by default)
+    python bench/run.py --only realtime              # 60 s realtime SIL runs: overruns, lateness, and their floor (not by default)
     python bench/run.py --only loop_multi,peers      # the loop against socketpair, dora-rs, ezmsg (bench/peers.py)
 
 With --baseline, REV is checked out into a temporary git worktree (removed at the end, on
@@ -84,6 +84,9 @@ KEYS = {   # key -> (unit, "higher" or "lower" is better, what)
                                              f"{p}-process; target < 0.1") for p in ("single", "multi")},
     **{f"realtime_response_p999_ratio_{p}": ("x", "lower", f"p99.9 of a tick's release-to-completion / the "
                                              f"period, {p}-process") for p in ("single", "multi")},
+    **{f"realtime_overruns_{d}_floor": ("n", "lower", f"the floor: a bare {d} sleep to each 200 Hz release "
+                                        "(no dataflow), wake-ups later than a period") for d in ("60s", "10s")},
+    "realtime_lateness_p999_ratio_floor": ("x", "lower", "the floor: p99.9 of that sleep's lateness / the period"),
     **{k: (unit, "lower" if unit == "s" else "higher", what) for k, (unit, what) in C.KEYS.items()},
     **P.KEYS,
 }
