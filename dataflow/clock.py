@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 __all__ = ["Clock", "wall_ns", "monotonic_ns", "Overruns", "Lateness"]
 
@@ -183,8 +184,9 @@ class Clock:
             nxt = min(nxt, time.monotonic_ns() + int(timeout_s * 1e9))
         sleep_until(nxt)
 
-    def completed(self, progress: int) -> list[tuple[int, int]]:
-        """Realtime: note that ticks up to ``progress`` are done; return the new overruns."""
+    def completed(self, progress: int, done_ns: Callable[[int], int] | None = None) -> list[tuple[int, int]]:
+        """Realtime: note that ticks up to ``progress`` are done, each at ``done_ns(tick)`` (when
+        the processes say they completed it; default: now); return the new overruns."""
         if self.mode != "realtime" or progress <= self._checked:
             return []
         now = time.monotonic_ns()
@@ -192,11 +194,12 @@ class Clock:
         for k in range(self._checked + 1, progress + 1):
             if k <= self._no_deadline:
                 continue
-            self.response.add(now - self.release_time(k))
+            at = now if done_ns is None else done_ns(k)
+            self.response.add(at - self.release_time(k))
             deadline = self.release_time(k + 1)
-            if now > deadline:
-                self.overruns.add(k, now - deadline)
-                late.append((k, now - deadline))
+            if at > deadline:
+                self.overruns.add(k, at - deadline)
+                late.append((k, at - deadline))
         self._checked = progress
         return late
 

@@ -24,6 +24,7 @@ import json
 import pathlib
 import struct
 import threading
+from collections import deque
 from typing import Any
 
 from .children import Child, Children, release, start_in_turn, who, worker_spec
@@ -34,6 +35,7 @@ from .runtime import (DEFAULT_TICK_TIMEOUT_S, Progress, RunError, RunResult, Sig
 from .transport import ctl_key, live_key, open_listening, poll_tokens, publisher, ready_key
 
 _Q = struct.Struct("<q")
+_QT = struct.Struct("<qq")   # realtime progress: the tick, and when the process completed it
 
 __all__ = ["run_multi", "MultiRun"]
 
@@ -98,6 +100,9 @@ class MultiRun:
         self.children = Children(self.cv, on_error=lambda child, rep: self._note_error(rep))
         self.progress = {p: -1 for p in self.procs}
         self.reported_at: dict[str, int] = {}     # when each process last reported progress
+        # realtime: (tick, completed at) as each process reported them; another host's clock is
+        # not ours, so its completions count when they are heard
+        self.done_at: dict[str, deque] = {}
         self.late_by: dict[str, int] = {}         # overruns, blamed on the last process to finish
         self.error: dict | None = None            # the first failure reported
         self.alive: set[str] = set()              # components whose tokens were seen
@@ -149,12 +154,29 @@ class MultiRun:
 
     def _on_progress(self, zs) -> None:
         proc = str(zs.key_expr).rsplit("/", 1)[-1]
-        (p,) = _Q.unpack(zs.payload.to_bytes())
+        raw, now = zs.payload.to_bytes(), monotonic_ns()
+        if len(raw) == _QT.size:
+            p, at = _QT.unpack(raw)
+            if proc not in self.local:
+                at = now
+        else:
+            (p,), at = _Q.unpack(raw), now
         with self.cv:
             if p > self.progress.get(proc, -1):
                 self.progress[proc] = p
-                self.reported_at[proc] = monotonic_ns()
+                self.reported_at[proc] = now
+                if self.clock.realtime:
+                    self.done_at.setdefault(proc, deque()).append((p, at))
             self.cv.notify_all()
+
+    def _completed_at(self, k: int) -> int:
+        """Realtime: when the last process completed tick ``k`` (called for increasing ``k``)."""
+        last = 0 if self.done_at else monotonic_ns()
+        for q in self.done_at.values():
+            while len(q) > 1 and q[0][0] < k:   # reports older than k are done with
+                q.popleft()
+            last = max(last, q[0][1] if q and q[0][0] >= k else monotonic_ns())
+        return last
 
     def _on_error(self, zs) -> None:
         self._note_error(json.loads(zs.payload.to_bytes()))
@@ -412,7 +434,7 @@ class MultiRun:
 
     def _overruns(self, low: int) -> None:
         clk = self.clk
-        for k, late in self.clock.completed(low):
+        for k, late in self.clock.completed(low, self._completed_at):
             laggard = max(self.reported_at, key=self.reported_at.get) if self.reported_at else "?"
             self.late_by[laggard] = self.late_by.get(laggard, 0) + 1
             self.event_pub.put(json.dumps({"kind": "overrun", "data": {

@@ -20,3 +20,17 @@ def test_lateness_quantiles_are_the_upper_edges_of_10_us_bins():
 def test_an_empty_histogram_and_a_sim_clock_report_nothing():
     assert Lateness().summary()["p999_ms"] == 0.0
     assert Clock("sim", 5_000_000, 10).lateness() == {}
+
+
+def test_a_tick_overruns_when_its_processes_completed_it_after_the_next_release():
+    # realtime at 5 ms: tick k is released at start + 5k ms, and overruns when it is completed
+    # after start + 5(k + 1) ms; the times are the processes' own (done_ns), not the caller's now
+    ms = 1_000_000
+    c = Clock("realtime", 5 * ms, 10)
+    c.start()
+    t0 = c.start_ns
+    done = {0: t0 + 4 * ms, 1: t0 + 10 * ms + 7, 2: t0 + 14 * ms}   # tick 1 is 7 ns late
+    assert c.completed(2, done.__getitem__) == [(1, 7)]
+    assert c.overruns.count == 1 and c.overruns.worst_ns == 7
+    assert c.response.count == 3 and c.response.max_ns == 5 * ms + 7   # tick 1: released at 5 ms
+    assert c.completed(2, done.__getitem__) == []                      # each tick is counted once
