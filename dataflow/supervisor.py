@@ -32,10 +32,9 @@ from .clock import Clock, monotonic_ns
 from .graph import RECORDER, Graph
 from .runtime import (DEFAULT_TICK_TIMEOUT_S, Progress, RunError, RunResult, Signals, interrupted_status,
                       log_state, new_run_id, recorder_info)
-from .transport import ctl_key, live_key, open_listening, poll_tokens, publisher, ready_key
+from .transport import PROGRESS_AT, ctl_key, live_key, open_listening, poll_tokens, publisher, ready_key
 
 _Q = struct.Struct("<q")
-_QT = struct.Struct("<qq")   # realtime progress: the tick, and when the process completed it
 
 __all__ = ["run_multi", "MultiRun"]
 
@@ -155,8 +154,8 @@ class MultiRun:
     def _on_progress(self, zs) -> None:
         proc = str(zs.key_expr).rsplit("/", 1)[-1]
         raw, now = zs.payload.to_bytes(), monotonic_ns()
-        if len(raw) == _QT.size:
-            p, at = _QT.unpack(raw)
+        if len(raw) == PROGRESS_AT.size:
+            p, at = PROGRESS_AT.unpack(raw)
             if proc not in self.local:
                 at = now
         else:

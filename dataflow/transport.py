@@ -27,9 +27,12 @@ import threading
 from typing import Any
 
 __all__ = ["link_key", "ctl_key", "live_key", "ready_key", "zenoh_config", "open_session", "free_port",
-           "wait_peers", "FRAME", "MAX_PAYLOAD", "encode_frame", "topic_ids", "DecodeError"]
+           "wait_peers", "FRAME", "MAX_PAYLOAD", "PROGRESS_AT", "encode_frame", "topic_ids", "DecodeError"]
 
 FRAME = struct.Struct("<HIqqqB")     # topic id, message length, tick, t, seq, flag
+#: a realtime worker's progress: the tick, and the monotonic time [ns] at which it completed it
+#: (sim mode sends the tick alone, 8 bytes)
+PROGRESS_AT = struct.Struct("<qq")
 #: [bytes] the largest payload one zenoh put may carry: the low-latency transport does not fragment
 #: and loses a message of about 49,140 B or more without an error at the sender (docs/transport.md),
 #: so a link's batch of frames stops well short of it

@@ -40,11 +40,10 @@ from .graph import RECORDER, parse_graph, tap_params
 from .runtime import (RunError, build_nodes, close_recorder, component_notes, start_components,
                       teardown_components)
 from .sample import Sample
-from .transport import (FRAME, MAX_PAYLOAD, DecodeError, ctl_key, encode_frame, link_key, live_key,
+from .transport import (FRAME, MAX_PAYLOAD, PROGRESS_AT, DecodeError, ctl_key, encode_frame, link_key, live_key,
                         open_listening, open_session, poll_tokens, publisher, ready_key, topic_ids, wait_peers)
 
 _Q = struct.Struct("<q")
-_QT = struct.Struct("<qq")   # realtime progress: the tick, and when this process completed it
 _new_sample = tuple.__new__   # Sample(t, seq, value) without its __new__ (the receive path)
 
 EXIT_OK, EXIT_FAILED, EXIT_ORPHANED = 0, 1, 3
@@ -347,7 +346,7 @@ class Worker:
         p = self.ex.progress
         if p >= self.reported + self.report_every or (p == self.n_ticks - 1 and p > self.reported):
             self.reported = p
-            self._progress_pub.put(_QT.pack(p, monotonic_ns()) if self.realtime else _Q.pack(p))
+            self._progress_pub.put(PROGRESS_AT.pack(p, monotonic_ns()) if self.realtime else _Q.pack(p))
 
     def _fail_exc(self, exc: BaseException) -> None:
         self.fail(None, f"process {self.process!r}: internal error: {describe_exception(exc)}",
